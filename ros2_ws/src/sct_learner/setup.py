@@ -1,0 +1,28 @@
+"""ament_python package sct_learner: SAC learner, operator, experiments and bags."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'sct_learner'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='RL-SCT maintainers',
+    maintainer_email='maintainers@rl-sct.org',
+    description='SAC learner over the RL-SCT graph, operator UI, experiments and bags.',
+    license='BSD-3-Clause',
+    entry_points={
+        'console_scripts': [
+        ],
+    },
+)

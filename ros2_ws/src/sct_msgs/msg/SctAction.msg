@@ -1,0 +1,10 @@
+# One policy action for one SCT step, sent by the learner to the SCT engine.
+
+# stamp: when the learner produced the action; frame_id unused.
+std_msgs/Header header
+# Episode this action belongs to (set by /sct/reset_episode); actions of another episode are dropped.
+uint32 episode
+# Step index within the episode, starting at 0; a step already seen is dropped as a duplicate.
+uint32 step
+# Raw policy action, one entry per input of the template (3 for pouring, 6 for none), in [-1, 1].
+float64[] action

@@ -1,0 +1,1 @@
+"""sct_sim package."""

@@ -1,0 +1,28 @@
+"""ament_python package sct_sim: MuJoCo pouring scene, sim node and hardware bridge."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'sct_sim'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/models', glob('models/*.xml')),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='RL-SCT maintainers',
+    maintainer_email='maintainers@rl-sct.org',
+    description='MuJoCo pouring simulation, sim node and real-robot bridge.',
+    license='BSD-3-Clause',
+    entry_points={
+        'console_scripts': [
+        ],
+    },
+)
