@@ -1,0 +1,61 @@
+"""Utilities for the project's tests: start installed ROS executables, wait for conditions.
+
+Imported by the root conftest.py (which puts tools/ on sys.path), and by tests as
+``from rlsct_testing import wait_for``.
+"""
+import os
+import pathlib
+import signal
+import subprocess
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+INSTALL = ROOT / 'ros2_ws' / 'install'
+
+
+class NodeProcess:
+    """A ROS executable started in its own process group, with its output kept in a file."""
+
+    def __init__(self, argv, log_path, env):
+        self.argv = argv
+        self.log_path = log_path
+        self._log = open(log_path, 'wb')
+        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                     env=env, start_new_session=True)
+
+    def output(self):
+        self._log.flush()
+        return pathlib.Path(self.log_path).read_text(errors='replace')
+
+    def alive(self):
+        return self.proc.poll() is None
+
+    def stop(self, timeout=10.0):
+        """SIGINT (what Ctrl-C sends), then SIGKILL for the whole group if it does not exit."""
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        self._log.close()
+        return self.proc.returncode
+
+
+def executable(package, name):
+    """Path of an installed executable, found where `ros2 run` looks: <prefix>/lib/<pkg>/<exe>."""
+    path = INSTALL / package / 'lib' / package / name
+    if not path.exists():
+        raise FileNotFoundError(f'{path} does not exist: run `make setup` to build the workspace')
+    return path
+
+
+def wait_for(predicate, timeout, interval=0.05, what='condition'):
+    """Poll predicate() until it is true; raise AssertionError naming `what` on timeout."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(interval)
+    raise AssertionError(f'timed out after {timeout} s waiting for {what}')
