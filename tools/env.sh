@@ -3,6 +3,9 @@
 # It activates .venv, puts the venv's ROS 2 packages and the built workspace on the ament and
 # CMake paths, and keeps DDS discovery on this machine unless the caller chose otherwise.
 _rlsct_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# The venv and colcon scripts read unset variables; allow that while they run (set -u callers).
+_rlsct_opts=$-
+set +u
 # shellcheck disable=SC1091
 source "$_rlsct_root/.venv/bin/activate"
 export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
@@ -14,4 +17,5 @@ if [ -f "$_rlsct_root/ros2_ws/install/setup.bash" ]; then
 fi
 # Localhost discovery by default: never multicast onto the network unless asked to.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-unset _rlsct_root
+case $_rlsct_opts in *u*) set -u ;; esac
+unset _rlsct_root _rlsct_opts
