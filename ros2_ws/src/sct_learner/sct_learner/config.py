@@ -1,0 +1,171 @@
+"""Hyper-parameters and run settings of the learner, as documented dataclasses.
+
+Values come from the defaults below, then a YAML file, then ROS parameters or command-line
+overrides.  ``from_mapping`` validates every key and type and names the bad one.
+"""
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import typing
+
+import yaml
+
+CONDITIONS = ('sct-shaped', 'sct-sparse', 'shaped', 'sparse')
+FEEDBACK = ('sim', 'operator')
+
+
+@dataclasses.dataclass
+class SacConfig:
+    """Soft Actor-Critic settings; defaults are those of the paper (Section VI-A)."""
+
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity in transitions."""
+    gamma: float = 0.95
+    """Discount factor."""
+    tau: float = 0.02
+    """Soft update coefficient of the target networks."""
+    train_freq: int = 8
+    """Environment steps between two training phases."""
+    gradient_steps: int = 8
+    """Gradient steps per training phase."""
+    learning_starts: int = 1000
+    """Environment steps collected with the initial policy before learning starts."""
+    batch_size: int = 256
+    """Minibatch size of a gradient step."""
+    learning_rate: float = 3e-4
+    """Adam learning rate of actor, critics and entropy coefficient (SB3's default)."""
+    hidden_sct: int = 64
+    """Neurons in each of the two hidden layers with an SCT (paper: 64)."""
+    hidden_no_sct: int = 150
+    """Neurons in each of the two hidden layers without an SCT (paper: 150)."""
+    ent_coef: str = 'auto'
+    """Entropy coefficient: 'auto' (learned, SB3's default) or a number as a string."""
+    device: str = 'cpu'
+    """Torch device for the networks."""
+
+    def hidden(self, condition: str) -> int:
+        """Width of the hidden layers for a condition (SCT conditions use the smaller net)."""
+        return self.hidden_sct if condition.startswith('sct-') else self.hidden_no_sct
+
+    def sb3_kwargs(self, condition: str) -> dict:
+        """Keyword arguments for stable_baselines3.SAC."""
+        width = self.hidden(condition)
+        ent = self.ent_coef if self.ent_coef.startswith('auto') else float(self.ent_coef)
+        return dict(buffer_size=self.buffer_size, gamma=self.gamma, tau=self.tau,
+                    train_freq=self.train_freq, gradient_steps=self.gradient_steps,
+                    learning_starts=self.learning_starts, batch_size=self.batch_size,
+                    learning_rate=self.learning_rate, ent_coef=ent, device=self.device,
+                    policy_kwargs=dict(net_arch=[width, width]))
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """What one training run does and where it writes."""
+
+    condition: str = 'sct-shaped'
+    """One of sct-shaped (default), sct-sparse, shaped, sparse."""
+    episodes: int = 300
+    """Episode budget of the run (counting episodes of earlier sessions of a resumed run)."""
+    stop_window: int = 20
+    """Episodes in the window of the stop rule and of the running success rate."""
+    stop_success_rate: float = 0.9
+    """Stop once the success rate over the last stop_window episodes reaches this; 0 = never."""
+    seed: int = 0
+    """Seed of the policy and of the scene randomisation (episode k uses seed*100003 + k)."""
+    runs_dir: str = 'runs'
+    """Folder holding one sub-folder per run."""
+    run: str = ''
+    """Name of the run folder; empty: <condition>-s<seed>-<date>-<time>."""
+    checkpoint_every: int = 25
+    """Episodes between checkpoints of the model and the replay buffer; 0 = only at the end."""
+    save_replay_buffer: bool = True
+    """Include the replay buffer in checkpoints (needed for an exact resume; can be large)."""
+    step_timeout: float = 10.0
+    """Seconds to wait for the status answering an action before declaring the graph silent."""
+    reset_timeout: float = 60.0
+    """Seconds to wait for /sct/reset_episode to answer."""
+    outcome_timeout: float = 0.0
+    """Seconds to wait for an operator's judgment; 0 = wait for ever (reminding the operator)."""
+    feedback: str = 'sim'
+    """Who judges episodes: 'sim' (automatic judge) or 'operator' (a person, topic-based)."""
+    tensorboard: bool = True
+    """Write TensorBoard logs under the run folder."""
+    progress: bool = True
+    """Show a progress bar with the running success rate."""
+
+    def validate(self) -> 'TrainConfig':
+        if self.condition not in CONDITIONS:
+            raise ValueError(f'condition {self.condition!r} is not one of {", ".join(CONDITIONS)}')
+        if self.feedback not in FEEDBACK:
+            raise ValueError(f'feedback {self.feedback!r} is not one of {", ".join(FEEDBACK)}')
+        for name in ('episodes', 'stop_window'):
+            if getattr(self, name) < 1:
+                raise ValueError(f'{name} must be at least 1, got {getattr(self, name)}')
+        if not 0.0 <= self.stop_success_rate <= 1.0:
+            raise ValueError(f'stop_success_rate must be in [0, 1], got {self.stop_success_rate}')
+        for name in ('step_timeout', 'reset_timeout'):
+            if not getattr(self, name) > 0:
+                raise ValueError(f'{name} must be positive, got {getattr(self, name)}')
+        return self
+
+    def episode_seed(self, episode: int) -> int:
+        """Scene seed of an episode: distinct per episode, reproducible per run seed."""
+        return self.seed * 100003 + episode
+
+
+def _coerce(value, annotation: str, key: str, source: str):
+    kind = {'int': int, 'float': float, 'str': str, 'bool': bool}[annotation]
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ('true', 'false'):
+            return value.lower() == 'true'
+    elif kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    elif kind is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    elif kind is str and isinstance(value, (str, int, float)) and not isinstance(value, bool):
+        return str(value)
+    elif isinstance(value, str):
+        try:
+            return kind(value)
+        except ValueError:
+            pass
+    raise ValueError(f'{source}: key {key!r} expects {annotation}, got {value!r}')
+
+
+T = typing.TypeVar('T')
+
+
+def _coerced(cls, mapping: dict, source: str) -> dict:
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(mapping) - set(fields))
+    if unknown:
+        raise ValueError(f'{source}: unknown key(s) {", ".join(unknown)} for {cls.__name__}; '
+                         f'known: {", ".join(fields)}')
+    return {k: _coerce(v, fields[k].type, k, source) for k, v in mapping.items()}
+
+
+def from_mapping(cls: typing.Type[T], mapping: dict, source: str = 'configuration') -> T:
+    """Build dataclass ``cls`` from a mapping, rejecting unknown keys and wrong types."""
+    return cls(**_coerced(cls, mapping, source))
+
+
+def merged(config: T, overrides: dict, source: str) -> T:
+    """A copy of a dataclass with some fields replaced, validated like from_mapping."""
+    return dataclasses.replace(config, **_coerced(type(config), overrides, source))
+
+
+def load_yaml(path) -> tuple[TrainConfig, SacConfig]:
+    """Read a YAML file with optional sections ``train:`` and ``sac:``."""
+    path = pathlib.Path(path)
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f'{path}: cannot read learner configuration: {exc}') from exc
+    if not isinstance(data, dict) or set(data) - {'train', 'sac'}:
+        raise ValueError(f'{path}: expected a mapping with sections train and/or sac')
+    train = from_mapping(TrainConfig, data.get('train') or {}, f'{path} [train]')
+    sac = from_mapping(SacConfig, data.get('sac') or {}, f'{path} [sac]')
+    return train.validate(), sac

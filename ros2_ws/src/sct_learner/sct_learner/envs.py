@@ -1,0 +1,163 @@
+"""The Gymnasium environment the learner trains on, over two interchangeable backends.
+
+A backend runs one SCT step for an action and answers with a Transition:
+
+* ``InProcessBackend``: the MuJoCo pouring sim and the SCT engine library in this process,
+  no DDS (experiments, tests, the reference for the graph's speed);
+* ``sct_learner.graph_backend.GraphBackend``: the ROS graph (``sct_engine`` + ``sim`` or
+  ``sara_bridge``), one SctAction out, one SctStatus back.
+
+Both execute the same library code, and the in-process backend passes poses through the same
+message conversion (``sct_core.poses``) the nodes use, so for one seed and one action sequence
+the two produce the same transitions.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, Optional, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+OBS_LOW = np.array([-3.0, -3.0, -3.0, -np.pi, -np.pi, -np.pi], dtype=np.float32)
+OBS_HIGH = -OBS_LOW
+
+
+@dataclasses.dataclass
+class Transition:
+    """What one reset or step of a backend returns."""
+
+    observation: np.ndarray
+    reward: float
+    terminated: bool
+    truncated: bool
+    outcome: str = 'none'
+    """'none' while the episode runs; else success, spill, collision, timeout, failure, aborted."""
+    state: str = ''
+    """SCT state after the step."""
+    transition_distance: float = 0.0
+    reward_terms: dict = dataclasses.field(default_factory=dict)
+    constraints_acted: tuple = ()
+
+
+class Backend(Protocol):
+    n_inputs: int
+
+    def reset(self, episode: int, seed: Optional[int]) -> Transition: ...
+
+    def step(self, episode: int, step: int, action: np.ndarray) -> Transition: ...
+
+    def close(self) -> None: ...
+
+
+class SctGymEnv(gym.Env):
+    """Episodes of the SCT task as a Gymnasium environment.
+
+    Episode ids start at ``first_episode`` and grow by one per reset; ``scene_seed(episode)``
+    gives the seed of each episode's scene.  When an episode ends, ``info['episode']`` holds
+    its summary (outcome, return, length, spill, collision, states visited, constraint counts).
+    """
+
+    metadata = {'render_modes': []}
+
+    def __init__(self, backend: Backend, first_episode: int = 1,
+                 scene_seed: Optional[Callable[[int], int]] = None):
+        super().__init__()
+        self.backend = backend
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(backend.n_inputs,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+        self.next_episode = first_episode
+        self.scene_seed = scene_seed
+        self.episode = None
+        self._step = 0
+        self._return = 0.0
+        self._states = {}
+        self._constraints = {}
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.episode = self.next_episode
+        self.next_episode += 1
+        scene = seed if seed is not None else (
+            self.scene_seed(self.episode) if self.scene_seed else None)
+        first = self.backend.reset(self.episode, scene)
+        self._step, self._return = 0, 0.0
+        self._states = {first.state: 0} if first.state else {}
+        self._constraints = {}
+        return self._obs(first), {'episode_id': self.episode, 'state': first.state}
+
+    def step(self, action):
+        if self.episode is None:
+            raise RuntimeError('step() before reset()')
+        t = self.backend.step(self.episode, self._step, np.asarray(action, dtype=np.float64))
+        self._step += 1
+        self._return += t.reward
+        self._states[t.state] = self._states.get(t.state, 0) + 1
+        for name in t.constraints_acted:
+            self._constraints[name] = self._constraints.get(name, 0) + 1
+        info = {'episode_id': self.episode, 'state': t.state, 'outcome': t.outcome,
+                'reward_terms': dict(t.reward_terms), 'distance': t.transition_distance}
+        if t.terminated or t.truncated:
+            info['episode'] = {
+                'episode': self.episode, 'outcome': t.outcome if t.outcome != 'none' else 'aborted',
+                'return': self._return, 'length': self._step,
+                'spill': t.outcome == 'spill', 'collision': t.outcome == 'collision',
+                'steps_in_state': dict(self._states), 'constraint_counts': dict(self._constraints)}
+        return self._obs(t), float(t.reward), bool(t.terminated), bool(t.truncated), info
+
+    @staticmethod
+    def _obs(t: Transition) -> np.ndarray:
+        return np.clip(np.asarray(t.observation, dtype=np.float32), OBS_LOW, OBS_HIGH)
+
+    def close(self):
+        self.backend.close()
+
+
+def transition_from_evaluation(ev, reward: Optional[float] = None) -> Transition:
+    """Transition from an sct_core Evaluation (reward 0 for the start of an episode)."""
+    return Transition(observation=np.asarray(ev.observation, dtype=np.float32),
+                      reward=float(ev.reward if reward is None else reward),
+                      terminated=bool(ev.terminated), truncated=bool(ev.truncated),
+                      outcome=ev.outcome, state=ev.state,
+                      transition_distance=float(ev.transition_distance),
+                      reward_terms=dict(ev.reward_terms))
+
+
+class InProcessBackend:
+    """The pouring sim and the SCT engine in this process (no ROS)."""
+
+    def __init__(self, condition: str = 'sct-shaped', template: Optional[str] = None,
+                 sim_params=None):
+        from sct_core.engine import SctEngine, default_template_for
+        from sct_core.poses import message_roundtrip
+        from sct_core.template import load_template
+        from sct_sim.pouring import PouringSim
+
+        self.engine = SctEngine(load_template(template or default_template_for(condition)),
+                                condition)
+        self.sim = PouringSim(sim_params)
+        self.n_inputs = self.engine.n_inputs
+        self._roundtrip = message_roundtrip
+        self._obs = None
+
+    def _measured(self, sim_obs):
+        """Tool pose and scene as the engine node sees them after the message conversion."""
+        rt = self._roundtrip
+        return rt(sim_obs.tool_pose), {k: rt(v) for k, v in sim_obs.scene.items()}
+
+    def reset(self, episode, seed):
+        self._obs = self.sim.reset(seed=seed)
+        tool, scene = self._measured(self._obs)
+        return transition_from_evaluation(self.engine.reset(tool, scene), reward=0.0)
+
+    def step(self, episode, step, action):
+        tool, scene = self._measured(self._obs)
+        plan = self.engine.plan(action, tool, scene)
+        self._obs = self.sim.step(self._roundtrip(plan.target))
+        tool, scene = self._measured(self._obs)
+        t = transition_from_evaluation(self.engine.evaluate(tool, scene, self._obs.events))
+        t.constraints_acted = tuple(plan.constraints_acted)
+        return t
+
+    def close(self):
+        pass

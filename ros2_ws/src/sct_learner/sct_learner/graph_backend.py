@@ -1,0 +1,166 @@
+"""Backend of SctGymEnv over the ROS graph: one SctAction out, the matching SctStatus back.
+
+Waiting is always bounded.  When the graph stays silent, the error names what is missing: the
+engine (no subscriber on /sct/action, no /sct/reset_episode), the robot (no publisher of
+/robot/state, no /robot/reset), or the judge (no publisher of /sct/episode_outcome).
+"""
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sct_msgs.msg import EpisodeOutcome, SctAction, SctStatus
+from sct_msgs.srv import ResetEpisode
+
+from sct_learner.envs import Transition
+
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                 history=HistoryPolicy.KEEP_LAST)
+OUTCOME_NAMES = {
+    EpisodeOutcome.OUTCOME_NONE: 'none', EpisodeOutcome.OUTCOME_SUCCESS: 'success',
+    EpisodeOutcome.OUTCOME_SPILL: 'spill', EpisodeOutcome.OUTCOME_COLLISION: 'collision',
+    EpisodeOutcome.OUTCOME_TIMEOUT: 'timeout', EpisodeOutcome.OUTCOME_FAILURE: 'failure',
+    EpisodeOutcome.OUTCOME_ABORTED: 'aborted'}
+
+
+class GraphError(RuntimeError):
+    """The graph did not answer in time; the message says which part is missing."""
+
+
+def transition_from_status(msg: SctStatus) -> Transition:
+    return Transition(observation=np.asarray(msg.observation, dtype=np.float32),
+                      reward=float(msg.reward), terminated=bool(msg.terminated),
+                      truncated=bool(msg.truncated),
+                      outcome=OUTCOME_NAMES.get(msg.outcome, 'aborted'), state=msg.state,
+                      transition_distance=float(msg.transition_distance),
+                      reward_terms=dict(zip(msg.reward_term_names, msg.reward_terms)),
+                      constraints_acted=tuple(msg.constraints_acted))
+
+
+class GraphBackend:
+    """Talks to sct_engine through ``node`` (a node of the caller, spun here while waiting)."""
+
+    def __init__(self, node: Node, n_inputs: int, step_timeout: float = 10.0,
+                 reset_timeout: float = 60.0, feedback: str = 'sim',
+                 outcome_timeout: float = 0.0, remind_every: float = 15.0):
+        self.node = node
+        self.n_inputs = n_inputs
+        self.step_timeout = step_timeout
+        self.reset_timeout = reset_timeout
+        self.feedback = feedback
+        self.outcome_timeout = outcome_timeout
+        self.remind_every = remind_every
+        self.pub = node.create_publisher(SctAction, '/sct/action', QOS)
+        self.reset_client = node.create_client(ResetEpisode, '/sct/reset_episode')
+        self._statuses: dict[tuple[int, int], SctStatus] = {}
+        self._outcomes: dict[int, EpisodeOutcome] = {}
+        self.dropped = 0
+        self.refused_outcomes = 0
+        self.episode: Optional[int] = None
+        node.create_subscription(SctStatus, '/sct/status', self._on_status, QOS)
+        node.create_subscription(EpisodeOutcome, '/sct/episode_outcome', self._on_outcome, QOS)
+
+    # -- message intake ------------------------------------------------------------------
+    def _on_status(self, msg: SctStatus):
+        if msg.episode != self.episode:
+            self.dropped += 1
+            return
+        self._statuses[(msg.episode, msg.step)] = msg
+
+    def _on_outcome(self, msg: EpisodeOutcome):
+        if self.feedback == 'operator' and msg.source != 'operator':
+            return
+        if msg.episode != self.episode:
+            self.refused_outcomes += 1
+            self.node.get_logger().warning(
+                f'refused a judgment for episode {msg.episode} from {msg.source!r}: '
+                f'the running episode is {self.episode}')
+            return
+        self._outcomes[msg.episode] = msg
+
+    def _spin_until(self, done, timeout: Optional[float]):
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not done():
+            if deadline is not None and time.monotonic() >= deadline:
+                return False
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        return True
+
+    # -- diagnosis -----------------------------------------------------------------------
+    def diagnose(self) -> str:
+        n = self.node
+        missing = []
+        if n.count_subscribers('/sct/action') == 0:
+            missing.append('nobody subscribes /sct/action (is sct_engine running?)')
+        if n.count_publishers('/sct/status') == 0:
+            missing.append('nobody publishes /sct/status (is sct_engine running?)')
+        if n.count_publishers('/robot/state') == 0:
+            missing.append('nobody publishes /robot/state (is the sim or sara_bridge running?)')
+        if n.count_subscribers('/robot/target_pose') == 0:
+            missing.append('nobody subscribes /robot/target_pose (is the sim or sara_bridge '
+                           'running?)')
+        names = sorted(n.get_node_names())
+        found = ', '.join(names) if names else 'none'
+        return ('; '.join(missing) or 'every topic has its peers, but no answer came') + \
+            f'; nodes seen: {found}'
+
+    # -- Backend API ---------------------------------------------------------------------
+    def wait_for_graph(self, timeout: float):
+        """Block until /sct/reset_episode is served, or raise GraphError."""
+        if not self.reset_client.wait_for_service(timeout_sec=timeout):
+            raise GraphError(f'/sct/reset_episode is not served after {timeout:.0f} s: is '
+                             f'sct_engine running? {self.diagnose()}')
+
+    def reset(self, episode: int, seed: Optional[int]) -> Transition:
+        self.wait_for_graph(self.reset_timeout)
+        self.episode = episode
+        self._statuses.clear()
+        self._outcomes.pop(episode, None)
+        request = ResetEpisode.Request(episode=episode, seed=-1 if seed is None else int(seed))
+        future = self.reset_client.call_async(request)
+        if not self._spin_until(future.done, self.reset_timeout):
+            self.reset_client.remove_pending_request(future)
+            raise GraphError(f'/sct/reset_episode did not answer episode {episode} within '
+                             f'{self.reset_timeout:.0f} s: {self.diagnose()}')
+        response = future.result()
+        if not response.success:
+            raise GraphError(f'reset of episode {episode} failed: {response.message}')
+        return transition_from_status(response.initial_status)
+
+    def step(self, episode: int, step: int, action: np.ndarray) -> Transition:
+        msg = SctAction(episode=episode, step=step,
+                        action=[float(a) for a in np.asarray(action).ravel()])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(msg)
+        key = (episode, step)
+        if not self._spin_until(lambda: key in self._statuses, self.step_timeout):
+            raise GraphError(f'no /sct/status for episode {episode} step {step} within '
+                             f'{self.step_timeout:.1f} s: {self.diagnose()}')
+        t = transition_from_status(self._statuses.pop(key))
+        if (t.terminated or t.truncated) and self.feedback == 'operator':
+            t = self._with_operator_judgment(episode, t)
+        return t
+
+    def _with_operator_judgment(self, episode: int, t: Transition) -> Transition:
+        """Wait for the person's judgment of this exact episode; never guess it."""
+        log = self.node.get_logger()
+        start = time.monotonic()
+        log.info(f'episode {episode} ended after step; waiting for the operator\'s judgment')
+        while episode not in self._outcomes:
+            if self.outcome_timeout and time.monotonic() - start > self.outcome_timeout:
+                raise GraphError(f'no operator judgment for episode {episode} within '
+                                 f'{self.outcome_timeout:.0f} s')
+            if not self._spin_until(lambda: episode in self._outcomes, self.remind_every):
+                n = self.node.count_publishers('/sct/episode_outcome')
+                hint = '' if n else ' (no operator node publishes /sct/episode_outcome)'
+                log.warning(f'still waiting for the judgment of episode {episode}{hint}')
+        judged = OUTCOME_NAMES.get(self._outcomes[episode].outcome, 'failure')
+        t.outcome = judged
+        return t
+
+    def close(self):
+        pass

@@ -1,0 +1,154 @@
+"""`ros2 run sct_learner train`: SAC through the ROS graph.
+
+Settings come from the dataclass defaults, then --config YAML (or the ROS parameter
+config_file), then ROS parameters (train fields by name, SAC fields as sac.<name>), then the
+command-line flags.  ``--resume <run>`` continues a run: episode numbering goes on from its
+log, model and replay buffer come from its latest checkpoint.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+
+from sct_learner.config import CONDITIONS, FEEDBACK, SacConfig, TrainConfig, load_yaml, merged
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(
+        prog='ros2 run sct_learner train',
+        description='Train SAC on the SCT task through the ROS graph (sct_engine + sim or '
+                    'sara_bridge must be running; `make train` starts them).')
+    p.add_argument('--config', help='YAML file with sections train: and sac:')
+    p.add_argument('--condition', choices=CONDITIONS, help='reward / template condition')
+    p.add_argument('--episodes', type=int, help='episode budget of the run')
+    p.add_argument('--seed', type=int, help='seed of the policy and the scenes')
+    p.add_argument('--run', help='run name (folder under --runs-dir)')
+    p.add_argument('--runs-dir', help='folder of the run folders (default runs)')
+    p.add_argument('--resume', metavar='RUN', help='continue the run RUN from its checkpoint')
+    p.add_argument('--feedback', choices=FEEDBACK, help='who judges episodes')
+    p.add_argument('--stop-success-rate', type=float, help='stop rule threshold (0 = off)')
+    p.add_argument('--stop-window', type=int, help='episodes in the stop-rule window')
+    p.add_argument('--learning-starts', type=int, help='SAC learning_starts')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    return p.parse_args(argv)
+
+
+def cli_overrides(args) -> tuple[dict, dict]:
+    train = {k: v for k, v in dict(
+        condition=args.condition, episodes=args.episodes, seed=args.seed, run=args.run,
+        runs_dir=args.runs_dir, feedback=args.feedback,
+        stop_success_rate=args.stop_success_rate, stop_window=args.stop_window).items()
+        if v is not None}
+    if args.resume:
+        train['run'] = args.resume
+    if args.no_progress:
+        train['progress'] = False
+    sac = {'learning_starts': args.learning_starts} if args.learning_starts is not None else {}
+    return train, sac
+
+
+class LearnerNode(Node):
+    """Holds the parameters; the training loop itself is sct_learner.training (ROS-free)."""
+
+    def __init__(self):
+        super().__init__('train')
+        self.declare_parameter('config_file', '')
+        for prefix, cfg in (('', TrainConfig()), ('sac.', SacConfig())):
+            for f in dataclasses.fields(cfg):
+                self.declare_parameter(prefix + f.name, getattr(cfg, f.name))
+
+    def overrides(self, prefix: str, cls) -> dict:
+        """Parameters set explicitly (on the command line or a params file)."""
+        out = {}
+        defaults = cls()
+        for f in dataclasses.fields(cls):
+            value = self.get_parameter(prefix + f.name).value
+            if value != getattr(defaults, f.name):
+                out[f.name] = value
+        return out
+
+
+def configure(node: LearnerNode, args) -> tuple[TrainConfig, SacConfig]:
+    train, sac = TrainConfig(), SacConfig()
+    config_file = args.config or node.get_parameter('config_file').value
+    if config_file:
+        train, sac = load_yaml(config_file)
+    train = merged(train, node.overrides('', TrainConfig), 'ROS parameters')
+    sac = merged(sac, node.overrides('sac.', SacConfig), 'ROS parameters (sac.)')
+    cli_train, cli_sac = cli_overrides(args)
+    train = merged(train, cli_train, 'command line').validate()
+    sac = merged(sac, cli_sac, 'command line')
+    return train, sac
+
+
+def main(argv=None):
+    argv = sys.argv if argv is None else argv
+    args = parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = LearnerNode()
+    code = 0
+    try:
+        code = run(node, args)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        node.get_logger().info('interrupted; the run was checkpointed and can be resumed')
+        code = 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def run(node: LearnerNode, args) -> int:
+    from sct_core.engine import SctEngine, default_template_for
+    from sct_core.template import load_template
+    from sct_learner.envs import SctGymEnv
+    from sct_learner.graph_backend import GraphBackend, GraphError
+    from sct_learner.training import train
+
+    log = node.get_logger()
+    try:
+        train_cfg, sac_cfg = configure(node, args)
+    except ValueError as exc:
+        log.error(str(exc))
+        return 2
+    template = load_template(default_template_for(train_cfg.condition))
+    n_inputs = SctEngine(template, train_cfg.condition).n_inputs
+    backend = GraphBackend(node, n_inputs, step_timeout=train_cfg.step_timeout,
+                           reset_timeout=train_cfg.reset_timeout, feedback=train_cfg.feedback,
+                           outcome_timeout=train_cfg.outcome_timeout)
+    log.info(f'waiting for the graph (condition {train_cfg.condition}, feedback '
+             f'{train_cfg.feedback})')
+
+    def on_episode(record, rate):
+        if not train_cfg.progress:
+            log.info(f'episode {record.episode}: {record.outcome} return {record.ret:.2f} '
+                     f'length {record.length} success rate {rate:.2f}')
+
+    try:
+        backend.wait_for_graph(train_cfg.reset_timeout)
+        result = train(lambda first: SctGymEnv(backend, first_episode=first), train_cfg,
+                       sac_cfg, resume=bool(args.resume), on_episode=on_episode)
+    except GraphError as exc:
+        log.error(f'the graph stopped answering: {exc}. The run is checkpointed; continue it '
+                  f'with --resume')
+        return 3
+    except ValueError as exc:
+        log.error(str(exc))
+        return 2
+    log.info(f'run {result.run_dir}: {result.episodes} episodes, success rate '
+             f'{result.success_rate:.2f} over the last {train_cfg.stop_window}, '
+             f'episodes to {train_cfg.stop_success_rate or 0.9:.2f}: '
+             f'{result.episodes_to_threshold}, wall time {result.wall_time:.0f} s, '
+             f'{result.steps_total} steps')
+    print(f'RUN_DIR {result.run_dir}', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,233 @@
+"""One training run of SB3 SAC on an SctGymEnv: logging, checkpoints, resume, stop rule, report.
+
+ROS-free: the same loop trains on the in-process backend and on the ROS graph.
+
+A run folder ``runs/<run>/`` holds
+  episodes.jsonl       one line per finished episode (see episode_log)
+  config.yaml          the train and sac settings of the run
+  checkpoints/         model.zip, replay_buffer.pkl and checkpoint.json of the latest checkpoint
+  tensorboard/         TensorBoard event files
+  model.zip            the final model
+  learning_curves.png  success, spill and collision rate against episodes
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import os
+import pathlib
+import time
+from typing import Callable, Optional
+
+import numpy as np
+import yaml
+from stable_baselines3 import SAC
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sct_learner.config import SacConfig, TrainConfig, from_mapping
+from sct_learner.envs import SctGymEnv
+from sct_learner.episode_log import EpisodeLog, EpisodeRecord
+from sct_learner.plots import episodes_to_rate, plot_learning_curves
+
+
+def default_run_name(cfg: TrainConfig) -> str:
+    stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
+    return f'{cfg.condition}-s{cfg.seed}-{stamp}'
+
+
+@dataclasses.dataclass
+class RunResult:
+    run_dir: pathlib.Path
+    episodes: int
+    """Episodes in the log (all sessions)."""
+    success_rate: float
+    """Success rate over the last stop_window episodes."""
+    episodes_to_threshold: Optional[int]
+    """First episode at which the windowed success rate reached stop_success_rate."""
+    stopped_by_rule: bool
+    wall_time: float
+    steps_total: int
+
+
+def _atomic(path: pathlib.Path, write: Callable[[pathlib.Path], None]):
+    """Write through a temporary sibling and rename, so a crash never leaves half a file."""
+    tmp = path.with_name(path.name + '.tmp')
+    write(tmp)
+    # SB3 appends .zip / .pkl when the name lacks it; find what was really written.
+    written = tmp if tmp.exists() else next(path.parent.glob(tmp.name + '*'))
+    os.replace(written, path)
+
+
+class Run:
+    """Folder, log and checkpoints of one run; ``resume`` reopens an existing folder."""
+
+    def __init__(self, train: TrainConfig, sac: SacConfig, resume: bool = False):
+        name = train.run or default_run_name(train)
+        self.dir = pathlib.Path(train.runs_dir) / name
+        self.ckpt_dir = self.dir / 'checkpoints'
+        if resume:
+            if not self.dir.is_dir():
+                raise ValueError(f'cannot resume run {name!r}: {self.dir} does not exist')
+            saved = yaml.safe_load((self.dir / 'config.yaml').read_text())
+            # The run's own settings win, except the budget and stop rule, which a resume may
+            # extend, and the run-time switches.
+            keep = {k: v for k, v in dataclasses.asdict(train).items()
+                    if k in ('episodes', 'stop_window', 'stop_success_rate', 'progress',
+                             'tensorboard', 'step_timeout', 'reset_timeout', 'outcome_timeout')}
+            saved_train = dict(saved['train'], **keep, run=name, runs_dir=train.runs_dir)
+            train = from_mapping(TrainConfig, saved_train, f'{self.dir}/config.yaml [train]')
+            sac = from_mapping(SacConfig, saved['sac'], f'{self.dir}/config.yaml [sac]')
+        elif self.dir.exists() and any(self.dir.iterdir()):
+            raise ValueError(f'run folder {self.dir} exists already: pick another run name or '
+                             f'continue it with --resume {name}')
+        self.train = dataclasses.replace(train, run=name).validate()
+        self.sac = sac
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.ckpt_dir.mkdir(exist_ok=True)
+        (self.dir / 'config.yaml').write_text(yaml.safe_dump(
+            {'train': dataclasses.asdict(self.train), 'sac': dataclasses.asdict(self.sac)},
+            sort_keys=False))
+        self.log = EpisodeLog(self.dir / 'episodes.jsonl')
+
+    @property
+    def checkpoint_model(self) -> pathlib.Path:
+        return self.ckpt_dir / 'model.zip'
+
+    def has_checkpoint(self) -> bool:
+        return self.checkpoint_model.exists() and (self.ckpt_dir / 'checkpoint.json').exists()
+
+    def save_checkpoint(self, model: SAC):
+        _atomic(self.checkpoint_model, lambda p: model.save(p))
+        if self.train.save_replay_buffer:
+            _atomic(self.ckpt_dir / 'replay_buffer.pkl', lambda p: model.save_replay_buffer(p))
+        info = {'episode': self.log.next_episode - 1, 'num_timesteps': int(model.num_timesteps),
+                'time': time.time()}
+        _atomic(self.ckpt_dir / 'checkpoint.json',
+                lambda p: p.write_text(json.dumps(info, indent=1)))
+
+
+class EpisodeCallback(BaseCallback):
+    """Logs each finished episode, checkpoints, shows progress and applies the budget and stop rule."""
+
+    def __init__(self, run: Run, session_start_wall: float, on_episode=None):
+        super().__init__()
+        self.run = run
+        self.cfg = run.train
+        self.wall0 = session_start_wall
+        self.wall_before = run.log.wall_time
+        self.stopped_by_rule = False
+        self.on_episode = on_episode
+        self.bar = None
+
+    def _on_training_start(self):
+        if self.cfg.progress:
+            from tqdm import tqdm
+            self.bar = tqdm(total=self.cfg.episodes, initial=len(self.run.log.records),
+                            unit='ep', desc=self.cfg.condition, dynamic_ncols=True)
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get('infos', []):
+            summary = info.get('episode')
+            if isinstance(summary, dict) and 'outcome' in summary:
+                if not self._log_episode(summary):
+                    return False
+        return True
+
+    def _log_episode(self, s: dict) -> bool:
+        cfg, log = self.cfg, self.run.log
+        record = EpisodeRecord(
+            episode=s['episode'], outcome=s['outcome'], ret=float(s['return']),
+            length=int(s['length']), spill=bool(s['spill']), collision=bool(s['collision']),
+            wall_time=self.wall_before + time.monotonic() - self.wall0,
+            steps_total=int(self.num_timesteps),
+            extra={'steps_in_state': s.get('steps_in_state', {}),
+                   'constraint_counts': s.get('constraint_counts', {}),
+                   'judge': s.get('judge', 'sim' if cfg.feedback == 'sim' else 'operator')})
+        log.append(record)
+        rate = log.success_rate(cfg.stop_window)
+        self.logger.record('episode/return', record.ret)
+        self.logger.record('episode/length', record.length)
+        self.logger.record('episode/success_rate', rate)
+        self.logger.record('episode/spill', float(record.spill))
+        self.logger.record('episode/collision', float(record.collision))
+        self.logger.dump(self.num_timesteps)
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(success=f'{rate:.2f}', last=record.outcome, refresh=False)
+        if self.on_episode:
+            self.on_episode(record, rate)
+        done = len(log.records)
+        if cfg.checkpoint_every and done % cfg.checkpoint_every == 0:
+            self.run.save_checkpoint(self.model)
+        if cfg.stop_success_rate > 0 and done >= cfg.stop_window and \
+                rate >= cfg.stop_success_rate:
+            self.stopped_by_rule = True
+            return False
+        return done < cfg.episodes
+
+    def _on_training_end(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
+    tb = str(run.dir / 'tensorboard') if run.train.tensorboard else None
+    if resume and run.has_checkpoint():
+        model = SAC.load(run.checkpoint_model, env=env, device=run.sac.device,
+                         tensorboard_log=tb)
+        buffer = run.ckpt_dir / 'replay_buffer.pkl'
+        if buffer.exists():
+            model.load_replay_buffer(buffer)
+        return model
+    return SAC('MlpPolicy', env, seed=run.train.seed, tensorboard_log=tb, verbose=0,
+               **run.sac.sb3_kwargs(run.train.condition))
+
+
+def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg: SacConfig,
+          resume: bool = False, on_episode=None) -> RunResult:
+    """Train until the episode budget or the stop rule; returns the run's figures.
+
+    ``make_env(first_episode)`` builds the environment; a resumed run passes the episode after
+    the last logged one, so numbering continues and no logged episode is repeated or lost.
+    """
+    run = Run(train_cfg, sac_cfg, resume=resume)
+    cfg = run.train
+    if run.log.dropped_partial_line:
+        print(f'resume: dropped a half-written last line of {run.log.path}')
+    env = make_env(run.log.next_episode)
+    env.scene_seed = cfg.episode_seed
+    result = None
+    try:
+        if len(run.log.records) < cfg.episodes:
+            model = make_model(env, run, resume)
+            callback = EpisodeCallback(run, time.monotonic(), on_episode)
+            try:
+                model.learn(total_timesteps=10 ** 12, callback=callback,
+                            reset_num_timesteps=not resume, tb_log_name='sac',
+                            progress_bar=False)
+            finally:
+                # Whatever stopped learning (budget, rule, an error, Ctrl-C), keep the work.
+                run.save_checkpoint(model)
+            _atomic(run.dir / 'model.zip', lambda p: model.save(p))
+            stopped = callback.stopped_by_rule
+        else:
+            stopped = False
+        result = report(run, stopped)
+    finally:
+        run.log.close()
+        env.close()
+    return result
+
+
+def report(run: Run, stopped_by_rule: bool) -> RunResult:
+    cfg = run.train
+    outcomes = [r.outcome for r in run.log.records]
+    plot_learning_curves({cfg.condition: [outcomes]}, run.dir / 'learning_curves.png',
+                         window=cfg.stop_window, title=run.dir.name)
+    threshold = cfg.stop_success_rate if cfg.stop_success_rate > 0 else 0.9
+    return RunResult(run_dir=run.dir, episodes=len(outcomes),
+                     success_rate=run.log.success_rate(cfg.stop_window),
+                     episodes_to_threshold=episodes_to_rate(outcomes, threshold, cfg.stop_window),
+                     stopped_by_rule=stopped_by_rule, wall_time=run.log.wall_time,
+                     steps_total=run.log.steps_total)

@@ -1,0 +1,83 @@
+"""Learner library without ROS: settings, episode log and resume, learning-curve figures."""
+import json
+
+import numpy as np
+import pytest
+
+from sct_learner.config import SacConfig, TrainConfig, from_mapping, load_yaml, merged
+from sct_learner.episode_log import EpisodeLog, EpisodeRecord, read_log
+from sct_learner.plots import episodes_to_rate, plot_learning_curves, rolling_rate
+
+
+def test_sac_defaults_are_the_papers():
+    kw = SacConfig().sb3_kwargs('sct-shaped')
+    assert (kw['buffer_size'], kw['gamma'], kw['tau'], kw['train_freq'], kw['gradient_steps'],
+            kw['learning_starts'], kw['batch_size']) == (1_000_000, 0.95, 0.02, 8, 8, 1000, 256)
+    assert kw['policy_kwargs']['net_arch'] == [64, 64]
+    assert SacConfig().sb3_kwargs('shaped')['policy_kwargs']['net_arch'] == [150, 150]
+
+
+def test_settings_reject_unknown_keys_and_bad_values(tmp_path):
+    with pytest.raises(ValueError, match="unknown key.*epsiodes"):
+        from_mapping(TrainConfig, {'epsiodes': 10})
+    with pytest.raises(ValueError, match="key 'episodes' expects int, got 'many'"):
+        merged(TrainConfig(), {'episodes': 'many'}, 'cli')
+    with pytest.raises(ValueError, match="condition 'sct' is not one of"):
+        TrainConfig(condition='sct').validate()
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('train:\n  episodes: 5\nsacc:\n  gamma: 0.9\n')
+    with pytest.raises(ValueError, match='bad.yaml: expected a mapping with sections'):
+        load_yaml(bad)
+    good = tmp_path / 'good.yaml'
+    good.write_text('train:\n  episodes: 5\n  condition: sparse\nsac:\n  gamma: 0.9\n')
+    train, sac = load_yaml(good)
+    assert (train.episodes, train.condition, sac.gamma) == (5, 'sparse', 0.9)
+
+
+def _rec(ep, outcome='success'):
+    return EpisodeRecord(episode=ep, outcome=outcome, ret=1.5 * ep, length=10 + ep,
+                         spill=outcome == 'spill', collision=outcome == 'collision',
+                         wall_time=2.0 * ep, steps_total=11 * ep, extra={'judge': 'sim'})
+
+
+def test_episode_log_resume_keeps_every_complete_episode(tmp_path):
+    path = tmp_path / 'run' / 'episodes.jsonl'
+    log = EpisodeLog(path)
+    for ep in (1, 2, 3):
+        log.append(_rec(ep, 'spill' if ep == 2 else 'success'))
+    log.close()
+    # A crash in the middle of writing episode 4:
+    with open(path, 'a') as f:
+        f.write('{"episode": 4, "outcome": "succ')
+    again = EpisodeLog(path)
+    assert [r.episode for r in again.records] == [1, 2, 3]
+    assert again.dropped_partial_line.startswith('{"episode": 4')
+    assert again.next_episode == 4 and again.wall_time == 6.0 and again.steps_total == 33
+    again.append(_rec(4))
+    again.close()
+    lines = path.read_text().splitlines()
+    assert [json.loads(line)['episode'] for line in lines] == [1, 2, 3, 4]
+    assert json.loads(lines[1])['spill'] is True and json.loads(lines[0])['judge'] == 'sim'
+    assert [r.outcome for r in read_log(path)] == ['success', 'spill', 'success', 'success']
+
+
+def test_episode_log_refuses_going_back_and_corrupt_lines(tmp_path):
+    log = EpisodeLog(tmp_path / 'e.jsonl')
+    log.append(_rec(5))
+    with pytest.raises(ValueError, match='episode 5 is not after the last logged episode 5'):
+        log.append(_rec(5))
+    log.close()
+    (tmp_path / 'bad.jsonl').write_text('{"episode": 1}\n')
+    with pytest.raises(ValueError, match='bad.jsonl:1: not an episode record'):
+        EpisodeLog(tmp_path / 'bad.jsonl')
+
+
+def test_rolling_rate_and_episodes_to_threshold(tmp_path):
+    flags = [0, 1, 1, 0, 1, 1]
+    assert np.allclose(rolling_rate(flags, 3), [0, 0.5, 2 / 3, 2 / 3, 2 / 3, 2 / 3])
+    outcomes = ['spill'] * 5 + ['success'] * 10
+    assert episodes_to_rate(outcomes, 0.9, 10) == 14   # 9 of the last 10 at episode 14
+    assert episodes_to_rate(outcomes[:12], 0.9, 10) is None
+    png = plot_learning_curves({'a': [outcomes, outcomes[:12]], 'b': [['collision'] * 8]},
+                               tmp_path / 'curves.png', window=5)
+    assert png.stat().st_size > 10_000
