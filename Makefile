@@ -59,8 +59,11 @@ test: setup
 	echo "test: ROS_DOMAIN_ID=$$ROS_DOMAIN_ID, discovery on localhost"
 	python -m pytest $(PYTEST_ARGS)
 
+# Engine, sim (lock-step), recorder and learner as separate processes (no ros2 launch on pip
+# installs).  Extra arguments: make train TRAIN_ARGS="--condition sct-sparse --seed 3".
 train: setup
-	@echo "train: the learner is not implemented yet" >&2; exit 1
+	$(ENV)
+	$(WS)/install/sct_learner/lib/sct_learner/bringup $(TRAIN_ARGS)
 
 # Regenerate constraints.txt from the current venv after changing requirements.txt.
 lock: $(VENV)/.installed

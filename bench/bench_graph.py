@@ -1,0 +1,66 @@
+"""Graph overhead: SAC training steps per second through the ROS graph vs in process.
+
+Both halves run in this one invocation on the same machine with the same settings: first the
+in-process backend (sim + engine library, no DDS), then the ROS graph (sct_engine and sim as
+separate processes, the learner here talking DDS).  Prints both figures and their ratio
+(goal: graph / in-process >= 0.8).
+
+    make bench-graph                     # 3000 steps each, learning from step 1000
+    python bench/bench_graph.py --steps 1500 --learning-starts 500
+"""
+import argparse
+import os
+import sys
+import time
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+def train_steps(env, steps, learning_starts, seed):
+    from stable_baselines3 import SAC
+    from sct_learner.config import SacConfig
+    import dataclasses
+    sac = dataclasses.replace(SacConfig(), learning_starts=learning_starts, buffer_size=100_000)
+    model = SAC('MlpPolicy', env, seed=seed, verbose=0, **sac.sb3_kwargs('sct-shaped'))
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    return steps / (time.perf_counter() - t0)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--steps', type=int, default=3000)
+    p.add_argument('--learning-starts', type=int, default=1000)
+    p.add_argument('--seed', type=int, default=0)
+    args = p.parse_args()
+
+    from sct_learner.envs import InProcessBackend, SctGymEnv
+    inproc = train_steps(SctGymEnv(InProcessBackend('sct-shaped'), scene_seed=lambda e: e),
+                         args.steps, args.learning_starts, args.seed)
+    print(f'in-process: {inproc:.1f} steps/s', flush=True)
+
+    import rclpy
+    from sct_learner.bringup import Graph, wait_ready
+    from sct_learner.graph_backend import GraphBackend
+    graph = Graph()
+    try:
+        graph.start('engine', 'sct_core', 'sct_engine', '--ros-args', '-p', 'template:=pouring',
+                    '-p', 'condition:=sct-shaped', stream=False)
+        graph.start('sim', 'sct_sim', 'sim', '--ros-args', '-p', 'mode:=lockstep', stream=False)
+        wait_ready(graph, ['/sct/reset_episode', '/robot/reset'],
+                   ['/robot/target_pose', '/sct/action'], 60)
+        rclpy.init()
+        node = rclpy.create_node('bench_graph_learner')
+        env = SctGymEnv(GraphBackend(node, 3), scene_seed=lambda e: e)
+        over_graph = train_steps(env, args.steps, args.learning_starts, args.seed)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    finally:
+        graph.stop()
+    print(f'graph:      {over_graph:.1f} steps/s', flush=True)
+    print(f'graph / in-process: {over_graph / inproc:.3f} (goal >= 0.8)')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,119 @@
+"""The learner over the real ROS graph: same transitions as in process, a short run with
+checkpoint, plot and resume, and a clear error (not a hang) when the sim dies mid-episode."""
+import json
+import pathlib
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+
+from rlsct_testing import executable, wait_for
+
+pytestmark = pytest.mark.ros
+
+
+def start_graph(ros_node, condition='sct-shaped'):
+    template = 'pouring' if condition.startswith('sct-') else 'none'
+    engine = ros_node('sct_core', 'sct_engine', '--ros-args', '-p', f'template:={template}',
+                      '-p', f'condition:={condition}')
+    sim = ros_node('sct_sim', 'sim', '--ros-args', '-p', 'mode:=lockstep')
+    return engine, sim
+
+
+def test_graph_and_in_process_backends_give_identical_transitions(ros_node):
+    from sct_learner.envs import InProcessBackend
+    from sct_learner.graph_backend import GraphBackend
+
+    start_graph(ros_node)
+    rng = np.random.default_rng(5)
+    actions = rng.uniform(-1.0, 1.0, size=(25, 3))
+    actions[::7] = 1.5          # out of range: clamped identically on both paths
+    local = InProcessBackend('sct-shaped')
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('identity_learner', context=ctx)
+    try:
+        remote = GraphBackend(node, 3, step_timeout=20.0)
+        remote.wait_for_graph(60)
+        for episode, seed in ((1, 11), (2, 12)):
+            a, b = local.reset(episode, seed), remote.reset(episode, seed)
+            assert np.array_equal(a.observation, b.observation)
+            assert a.state == b.state
+            for step, action in enumerate(actions):
+                a = local.step(episode, step, action)
+                b = remote.step(episode, step, action)
+                assert np.array_equal(a.observation, b.observation), f'step {step}'
+                assert a.reward == b.reward and a.state == b.state, f'step {step}'
+                assert (a.terminated, a.truncated, a.outcome) == \
+                    (b.terminated, b.truncated, b.outcome), f'step {step}'
+                assert a.reward_terms == pytest.approx(b.reward_terms, abs=0)
+                if a.terminated or a.truncated:
+                    break
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def run_train(tmp_path, *args, timeout=420):
+    argv = [str(executable('sct_learner', 'train')), '--runs-dir', str(tmp_path / 'runs'),
+            '--no-progress', '--learning-starts', '60', *args, '--ros-args',
+            '-p', 'sac.buffer_size:=20000', '-p', 'checkpoint_every:=1',
+            '-p', 'tensorboard:=false', '-p', 'step_timeout:=20.0']
+    return subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
+
+
+def test_short_training_run_checkpoints_plots_and_resumes(ros_node, tmp_path):
+    start_graph(ros_node)
+    first = run_train(tmp_path, '--run', 'short', '--episodes', '2', '--seed', '3')
+    assert first.returncode == 0, first.stdout + first.stderr
+    run = tmp_path / 'runs' / 'short'
+    lines = [json.loads(x) for x in (run / 'episodes.jsonl').read_text().splitlines()]
+    assert [r['episode'] for r in lines] == [1, 2]
+    assert all(r['outcome'] in ('success', 'spill', 'collision', 'timeout') for r in lines)
+    assert sum(r['length'] for r in lines) == lines[-1]['steps_total']
+    for name in ('checkpoints/model.zip', 'checkpoints/replay_buffer.pkl',
+                 'checkpoints/checkpoint.json', 'model.zip', 'learning_curves.png',
+                 'config.yaml'):
+        assert (run / name).is_file(), name
+    steps_before = json.loads((run / 'checkpoints/checkpoint.json').read_text())['num_timesteps']
+
+    second = run_train(tmp_path, '--resume', 'short', '--episodes', '3')
+    assert second.returncode == 0, second.stdout + second.stderr
+    again = [json.loads(x) for x in (run / 'episodes.jsonl').read_text().splitlines()]
+    assert [r['episode'] for r in again] == [1, 2, 3]
+    assert again[:2] == lines                       # nothing logged before is lost or rewritten
+    assert again[2]['steps_total'] > steps_before    # the model's step counter went on
+    assert again[2]['wall_time'] >= lines[-1]['wall_time']
+
+
+def test_sim_killed_mid_episode_gives_a_clear_error(ros_node, tmp_path):
+    engine, sim = start_graph(ros_node)
+    argv = [str(executable('sct_learner', 'train')), '--runs-dir', str(tmp_path / 'runs'),
+            '--run', 'killed', '--episodes', '50', '--no-progress', '--ros-args',
+            '-p', 'sac.buffer_size:=20000', '-p', 'step_timeout:=3.0', '-p', 'tensorboard:=false']
+    log = open(tmp_path / 'train.log', 'w+')
+    proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, text=True)
+    try:
+        # Kill the sim once training is under way (the first episode has been logged).
+        episodes = tmp_path / 'runs' / 'killed' / 'episodes.jsonl'
+        wait_for(lambda: episodes.exists() and episodes.read_text().count('\n') >= 1, 240,
+                 what='the first logged episode')
+        sim.proc.send_signal(signal.SIGKILL)
+        t0 = time.monotonic()
+        code = proc.wait(timeout=60)
+        waited = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    log.seek(0)
+    out = log.read()
+    assert code == 3, out
+    assert 'nobody publishes /robot/state' in out, out
+    assert waited < 30, f'the learner took {waited:.0f} s to notice'
+    # What was logged before the crash is still there, and the run can be resumed.
+    assert episodes.read_text().count('\n') >= 1
+    assert (tmp_path / 'runs' / 'killed' / 'checkpoints' / 'model.zip').is_file()
