@@ -1,0 +1,229 @@
+"""The installed record / replay / analyze commands with real rclpy nodes over DDS.
+
+A publisher node in this test process sends a synthetic but graph-shaped message stream
+(sct_learner.bags.synthetic: SctAction, PoseStamped target, RobotState, SctStatus per step,
+EpisodeOutcome per episode) as rclpy messages; the recorder runs as its own process.
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rlsct_testing import NodeProcess, executable, wait_for
+
+from sct_learner.bags import (GRAPH_TOPICS, episode_table_from_bag, is_complete, iter_decoded,
+                              iter_messages, topic_counts)
+from sct_learner.bags.record_node import message_class
+from sct_learner.bags.synthetic import SyntheticParams, synthetic_run, to_cdr
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_bag_library import assert_msg_equal, expected_log  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+FIXTURE = Path(__file__).resolve().parents[4] / 'tests' / 'fixtures' / 'bags' / 'tiny_run'
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                 history=HistoryPolicy.KEEP_LAST)
+
+
+@pytest.fixture
+def ros():
+    """A node in this process on its own rclpy context, with an executor."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('bag_test', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+@pytest.fixture
+def start_node(tmp_path):
+    """Start installed executables in their own process groups; stop them after the test."""
+    started = []
+
+    def start(package, name, *args):
+        log = tmp_path / f'{package}.{name}.{len(started)}.log'
+        proc = NodeProcess([str(executable(package, name)), *args], log, dict(os.environ))
+        started.append(proc)
+        return proc
+
+    yield start
+    for proc in started:
+        proc.stop()
+        sys.stdout.write(f'--- output of {" ".join(proc.argv)} ---\n{log_text(proc)}\n')
+
+
+def log_text(proc):
+    return Path(proc.log_path).read_text(errors='replace')
+
+
+def graph_publishers(node):
+    return {t: node.create_publisher(message_class(ty), t, QOS) for t, ty in GRAPH_TOPICS.items()}
+
+
+def wait_matched(pubs, timeout=30.0):
+    wait_for(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), timeout,
+             what='the recorder to subscribe to every graph topic')
+
+
+def publish(pubs, messages, pause=0.0):
+    """Publish stream messages as rclpy messages (rclpy serializes them itself)."""
+    for m in messages:
+        pubs[m.topic].publish(deserialize_message(to_cdr(m), message_class(m.msgtype)))
+        if pause:
+            time.sleep(pause)
+
+
+def wait_acked(pubs):
+    for pub in pubs.values():
+        assert pub.wait_for_all_acked(Duration(seconds=20))
+
+
+def stream(episodes, max_steps, seed):
+    return list(synthetic_run(np.random.default_rng(seed),
+                              SyntheticParams(episodes=episodes, max_steps=max_steps)))
+
+
+def test_record_counts_and_values_match_what_was_published(ros, start_node, tmp_path):
+    node, executor = ros
+    bag = tmp_path / 'bags' / 'run_a'
+    recorder = start_node('sct_learner', 'record', '--run', 'run_a', '--ros-args', '-p',
+                        f'bag_dir:={tmp_path / "bags"}', '-p', 'topics:=[/extra/chatter]',
+                        '-p', 'discovery_period:=0.2', '-p', 'condition:=sct-shaped')
+    pubs = graph_publishers(node)
+    from std_msgs.msg import String
+    chatter = node.create_publisher(String, '/extra/chatter', QOS)
+    wait_matched(pubs)
+    wait_for(lambda: chatter.get_subscription_count() >= 1, 30,
+             what='the recorder to find the topic named by its parameter')
+    messages = stream(episodes=6, max_steps=25, seed=21)
+    publish(pubs, messages)
+    for i in range(5):
+        chatter.publish(String(data=f'hello {i}'))
+    wait_acked(pubs)
+    assert chatter.wait_for_all_acked(Duration(seconds=20))
+    assert recorder.stop() == 0, log_text(recorder)
+    assert is_complete(bag)
+    sent = {}
+    for m in messages:
+        sent[m.topic] = sent.get(m.topic, 0) + 1
+    sent['/extra/chatter'] = 5
+    assert topic_counts(bag) == sent
+    decoded = {}
+    for topic, _, msg in iter_decoded(bag):
+        decoded.setdefault(topic, []).append(msg)
+    for topic in GRAPH_TOPICS:
+        published = [m.msg for m in messages if m.topic == topic]
+        for a, b in zip(published, decoded[topic]):
+            assert_msg_equal(a, b, topic)
+    assert [m.data for m in decoded['/extra/chatter']] == [f'hello {i}' for i in range(5)]
+    from sct_learner.bags.reader import bag_metadata
+    assert bag_metadata(bag)['custom_data']['rlsct.condition'] == 'sct-shaped'
+
+
+def test_sigkill_leaves_a_bag_with_the_completed_episodes(ros, start_node, tmp_path):
+    node, executor = ros
+    bag = tmp_path / 'killed'
+    recorder = start_node('sct_learner', 'record', '-o', str(bag), '--ros-args', '-p',
+                        'flush_period:=0.2')
+    pubs = graph_publishers(node)
+    wait_matched(pubs)
+    messages = stream(episodes=5, max_steps=30, seed=8)
+    end_of_3 = max(i for i, m in enumerate(messages)
+                   if m.topic == '/sct/episode_outcome' and m.episode == 3)
+    publish(pubs, messages[:end_of_3 + 1])
+    wait_acked(pubs)
+    # The completed episodes become durable while the recorder runs (read from the live bag).
+    wait_for(lambda: len(list(iter_messages(bag, ['/sct/episode_outcome']))) == 3, 20,
+             what="three episodes' outcomes in the live bag")
+    publish(pubs, messages[end_of_3 + 1:end_of_3 + 60])
+    os.killpg(recorder.proc.pid, signal.SIGKILL)
+    recorder.proc.wait(10)
+    assert recorder.proc.returncode == -signal.SIGKILL
+    assert not is_complete(bag)
+    table = episode_table_from_bag(bag)
+    log = expected_log(messages[:end_of_3 + 1])
+    assert [(r.episode, r.outcome, r.length, r.ret) for r in table[:3]] == [
+        (row['episode'], row['outcome'], row['length'], pytest.approx(row['return']))
+        for row in log]
+    # Every message of the three episodes is there, in order and with its values.
+    kept = list(iter_decoded(bag))
+    assert len(kept) >= end_of_3 + 1
+    for m, (topic, _, msg) in zip(messages[:end_of_3 + 1], kept):
+        assert topic == m.topic
+        assert_msg_equal(m.msg, msg, topic)
+    # analyze repairs it in place into a complete bag.
+    done = subprocess.run([str(executable('sct_learner', 'analyze')), str(bag), '--repair',
+                           '--no-plot', '-o', str(tmp_path / 'analysis')],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert 'repaired' in done.stdout
+    assert is_complete(bag)
+    assert len(list(iter_messages(bag))) == len(kept)
+
+
+@pytest.mark.parametrize('options,topics,offset', [
+    ((), tuple(GRAPH_TOPICS), 0.0),
+    (('--rate', '3', '--topics', '/sct/status', '/sct/episode_outcome', '--start-offset',
+      '0.4'), ('/sct/status', '/sct/episode_outcome'), 0.4),
+], ids=['all', 'filtered'])
+def test_replay_fixture_bag_in_order(ros, start_node, options, topics, offset):
+    node, executor = ros
+    assert is_complete(FIXTURE)
+    recorded = list(iter_messages(FIXTURE))
+    start = recorded[0].stamp_ns + int(offset * 1e9)
+    expected = [(m.topic, m.data) for m in recorded
+                if m.topic in topics and m.stamp_ns >= start]
+    if options:
+        assert 0 < len(expected) < len(recorded)
+    received = []
+    subs = [node.create_subscription(message_class(GRAPH_TOPICS[t]), t,
+                                     lambda data, t=t: received.append((t, data)), QOS,
+                                     raw=True) for t in GRAPH_TOPICS]
+    replay = start_node('sct_learner', 'replay', str(FIXTURE), '--wait-subscribers', '1',
+                      *options)
+    deadline = time.monotonic() + 60
+    while len(received) < len(expected) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    wait_for(lambda: not replay.alive(), 30, what='replay to finish')
+    executor.spin_once(timeout_sec=0.2)
+    assert replay.proc.returncode == 0, log_text(replay)
+    for topic in GRAPH_TOPICS:
+        assert [d for t, d in received if t == topic] == [d for t, d in expected if t == topic]
+    assert len(received) == len(expected)
+    del subs
+
+
+def test_analyze_on_a_recorded_run_reproduces_the_episode_log(ros, start_node, tmp_path):
+    node, executor = ros
+    bag = tmp_path / 'run_b'
+    recorder = start_node('sct_learner', 'record', '-o', str(bag))
+    pubs = graph_publishers(node)
+    wait_matched(pubs)
+    messages = stream(episodes=12, max_steps=20, seed=33)
+    publish(pubs, messages)
+    wait_acked(pubs)
+    assert recorder.stop() == 0, log_text(recorder)
+    log = tmp_path / 'episodes.jsonl'
+    log.write_text(''.join(json.dumps(row) + '\n' for row in expected_log(messages)))
+    out = tmp_path / 'analysis'
+    done = subprocess.run([str(executable('sct_learner', 'analyze')), str(bag), '-o', str(out),
+                           '--compare', str(log)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = [json.loads(line) for line in (out / 'run_b.episodes.jsonl').read_text().splitlines()]
+    assert [r['outcome'] for r in rows] == [r['outcome'] for r in expected_log(messages)]
+    assert (out / 'learning_curves.png').is_file()
