@@ -23,6 +23,9 @@ setup(
     license='BSD-3-Clause',
     entry_points={
         'console_scripts': [
+            'record = sct_learner.bags.record_node:main',
+            'replay = sct_learner.bags.replay_node:main',
+            'analyze = sct_learner.bags.analyze:console_main',
         ],
     },
 )
