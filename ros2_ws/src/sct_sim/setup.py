@@ -23,6 +23,8 @@ setup(
     license='BSD-3-Clause',
     entry_points={
         'console_scripts': [
+            'sara_bridge = sct_sim.bridge_node:main',
+            'sim_driver = sct_sim.driver_node:main',
         ],
     },
 )

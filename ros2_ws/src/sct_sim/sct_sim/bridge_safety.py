@@ -131,6 +131,12 @@ def clamp_to_box(pose: pin.SE3, params: SafetyParams) -> tuple[pin.SE3, bool]:
     return pin.SE3(pose.rotation.copy(), position), changed
 
 
+def pose_distance(a: pin.SE3, b: pin.SE3) -> tuple[float, float]:
+    """Distance of the positions (m) and angle of the relative rotation (rad) of two poses."""
+    return (float(np.linalg.norm(a.translation - b.translation)),
+            float(np.linalg.norm(pin.log3(a.rotation.T @ b.rotation))))
+
+
 def limit_step(start: pin.SE3, goal: pin.SE3, max_translation: float,
                max_rotation: float) -> tuple[pin.SE3, bool, bool]:
     """One step from ``start`` towards ``goal``, at most max_translation m and max_rotation rad.

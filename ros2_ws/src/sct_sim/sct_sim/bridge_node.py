@@ -1,0 +1,515 @@
+"""`ros2 run sct_sim sara_bridge`: the real-robot side of the graph, with its own safety layer.
+
+Topics and services (names are parameters where a robot may need others):
+
+* in  ``/joint_states`` (sensor_msgs/JointState, from the robot driver): the tool pose is computed
+  from it with pinocchio (:mod:`sct_sim.bridge_kinematics`);
+* out ``/robot/state`` (sct_msgs/RobotState) at the control rate: episode, step (targets received
+  in this episode), target_stamp (header stamp of the last target taken over), tool pose, the
+  scene frames from parameters (the mug pose is fixed and known on the real robot), the joint
+  state, and event flags all False (a person judges real episodes: the operator node);
+* in  ``/robot/target_pose`` (geometry_msgs/PoseStamped, from sct_engine);
+* out ``<controller>/target_frame`` (geometry_msgs/PoseStamped, frame_id = base frame) at the
+  control rate: the target after the safety layer (:mod:`sct_sim.bridge_safety`), the convention
+  of ros2_control Cartesian controllers;
+* ``~/estop`` and ``~/reset_estop`` (std_srvs/Trigger): latch and release the e-stop;
+* ``/robot/reset`` (sct_msgs/ResetRobot): moves the tool slowly to the home pose, then waits for
+  ``/robot/confirm_scene_reset`` (std_srvs/Trigger, called by the operator node when the person
+  has put the scene back) before it answers;
+* out ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): mode and counts of every intervention.
+
+The safety timing (control period, watchdog) runs on the steady clock: it does not depend on
+/clock.  Message stamps use the node clock (use_sim_time is honoured).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import threading
+import time
+from typing import Optional
+
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.utilities import remove_ros_args
+from sct_msgs.msg import RobotState
+from sct_msgs.srv import ResetRobot
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from sct_core.msg_poses import xyzquat_to_se3
+from sct_core.ros_conversions import pose_to_se3, se3_to_pose
+from sct_sim.bridge_kinematics import KinematicsParams, ToolKinematics
+from sct_sim.bridge_safety import SafetyFilter, SafetyParams, in_box, pose_distance
+
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                 history=HistoryPolicy.KEEP_LAST)
+DIAGNOSTIC_NAME = 'sara_bridge: safety'
+
+
+@dataclasses.dataclass
+class BridgeParams:
+    """Topics, rates and the reset behaviour of the bridge (safety limits: SafetyParams)."""
+
+    control_rate: float = 100.0
+    """Rate (Hz) of the forwarded targets and of /robot/state."""
+    joint_states_topic: str = '/joint_states'
+    """JointState topic of the robot driver."""
+    controller: str = '/cartesian_motion_controller'
+    """Name of the Cartesian controller; targets go to <controller>/target_frame."""
+    target_topic: str = ''
+    """Explicit output topic; empty: <controller>/target_frame."""
+    base_frame: str = 'base'
+    """frame_id of the forwarded targets and of /robot/state (the robot base frame)."""
+    object_names: tuple = ('mug_tip',)
+    """Names of the fixed scene frames reported in /robot/state."""
+    object_poses: tuple = (0.6, 0.0, 0.095, 0.0, 0.0, 0.0, 1.0)
+    """Their poses in the base frame, 7 values each (x y z qx qy qz qw)."""
+    home_pose: tuple = ()
+    """Tool pose /robot/reset moves to (x y z qx qy qz qw); empty: the pose measured first."""
+    home_speed: float = 0.05
+    """Speed of the move to the home pose (m/s)."""
+    home_angular_speed: float = 0.2
+    """Angular speed of the move to the home pose (rad/s)."""
+    home_tolerance: float = 0.005
+    """Measured tool position within this distance (m) of home counts as arrived."""
+    home_angular_tolerance: float = 0.02
+    """... and orientation within this angle (rad)."""
+    home_timeout: float = 60.0
+    """Seconds the move home may take before /robot/reset fails."""
+    confirm_reset: bool = True
+    """After the move home, wait for /robot/confirm_scene_reset before answering /robot/reset."""
+    confirm_timeout: float = 0.0
+    """Seconds to wait for that confirmation; 0 = as long as it takes."""
+    joint_state_timeout: float = 0.5
+    """Joint states older than this (s) stop the motion (hold) until fresh ones arrive."""
+    diagnostics_rate: float = 2.0
+    """Rate (Hz) of /diagnostics."""
+
+
+def _flat_poses(values, count: int, what: str):
+    values = [float(v) for v in values]
+    if len(values) != 7 * count:
+        raise ValueError(f'{what} needs 7 values (x y z qx qy qz qw) per pose, {7 * count} in '
+                         f'all, got {len(values)}')
+    return [xyzquat_to_se3(*values[7 * i:7 * i + 7]) for i in range(count)]
+
+
+def _as_bool(value, name: str) -> bool:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.lower() in ('true', 'false'):
+        return value.lower() == 'true'
+    raise ValueError(f'parameter {name}: expected true or false, got {value!r}')
+
+
+class SaraBridge(Node):
+    """Thin node: messages and parameters around SafetyFilter and ToolKinematics."""
+
+    def __init__(self):
+        super().__init__('sara_bridge')
+        self.params = self._read(BridgeParams)
+        self.safety_params = self._read(SafetyParams)
+        self.kin_params = self._read(KinematicsParams)
+        p = self.params
+        if not p.control_rate > 0:
+            raise ValueError(f'control_rate must be > 0, got {p.control_rate}')
+        self.period = 1.0 / p.control_rate
+        self.kinematics = ToolKinematics.from_params(self.kin_params)
+        self.filter = SafetyFilter(self.safety_params)
+        self.scene = list(zip(p.object_names, _flat_poses(p.object_poses, len(p.object_names),
+                                                          'object_poses')))
+        self.home = _flat_poses(p.home_pose, 1, 'home_pose')[0] if len(p.home_pose) else None
+        if self.home is not None and not in_box(self.home.translation, self.safety_params):
+            raise ValueError(f'home_pose {list(p.home_pose)} lies outside the workspace box')
+        self.lock = threading.RLock()
+        self.measured = None            # latest tool pose
+        self.measured_at: Optional[float] = None
+        self.joint_state: Optional[JointState] = None
+        self.episode = 0
+        self.step = 0
+        self.target_stamp = TimeMsg()
+        self.mode = 'starting'          # running | homing | confirming | starting
+        self.confirmed = threading.Event()
+        self.reason = ''
+        self.kinematics_errors = 0
+        self.targets_dropped_reset = 0
+        self._last_mode = None
+        self._last_stale = False
+
+        topic = p.target_topic or (p.controller.rstrip('/') + '/target_frame')
+        if not topic.startswith('/'):
+            topic = '/' + topic
+        self.target_topic = topic
+        control = MutuallyExclusiveCallbackGroup()
+        self.reset_group = MutuallyExclusiveCallbackGroup()
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.cmd_pub = self.create_publisher(PoseStamped, topic, QOS)
+        self.state_pub = self.create_publisher(RobotState, '/robot/state', QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
+        self.create_subscription(JointState, p.joint_states_topic, self._on_joint_state,
+                                 qos_profile_sensor_data, callback_group=control)
+        self.create_subscription(PoseStamped, '/robot/target_pose', self._on_target, QOS,
+                                 callback_group=control)
+        self.create_service(Trigger, '~/estop', self._on_estop, callback_group=control)
+        self.create_service(Trigger, '~/reset_estop', self._on_reset_estop,
+                            callback_group=control)
+        self.create_service(Trigger, '/robot/confirm_scene_reset', self._on_confirm,
+                            callback_group=control)
+        self.create_service(ResetRobot, '/robot/reset', self._on_reset,
+                            callback_group=self.reset_group)
+        self.create_timer(self.period, self._on_control, callback_group=control, clock=steady)
+        self.create_timer(1.0 / p.diagnostics_rate, self._publish_diagnostics,
+                          callback_group=control, clock=steady)
+        self.get_logger().info(
+            f'sara_bridge: {p.joint_states_topic} -> /robot/state, /robot/target_pose -> '
+            f'{topic} at {p.control_rate:g} Hz; box {list(self.safety_params.box_min)} .. '
+            f'{list(self.safety_params.box_max)}, at most '
+            f'{self.safety_params.max_translation:g} m and {self.safety_params.max_rotation:g} '
+            f'rad per period, watchdog {self.safety_params.watchdog_timeout:g} s; tool frame '
+            f'{self.kinematics.tip_frame!r} of {self.kin_params.robot_model!r}')
+
+    # ------------------------------------------------------------------ parameters
+    def _read(self, cls):
+        """Declare one ROS parameter per dataclass field and build the dataclass from them."""
+        values = {}
+        for f in dataclasses.fields(cls):
+            default = f.default
+            if isinstance(default, (tuple, list)):
+                strings = f.name in ('object_names', 'joint_names')
+                if len(default):
+                    # Dynamic typing so that [0, 0, 1] works for a float array.
+                    value = self.declare_parameter(
+                        f.name, list(default), ParameterDescriptor(dynamic_typing=True)).value
+                else:
+                    kind = Parameter.Type.STRING_ARRAY if strings else \
+                        Parameter.Type.DOUBLE_ARRAY
+                    self.declare_parameter(f.name, kind)
+                    try:
+                        value = self.get_parameter(f.name).value
+                    except ParameterUninitializedException:
+                        value = default
+                if not isinstance(value, (list, tuple)) and not hasattr(value, 'tolist'):
+                    raise ValueError(f'parameter {f.name}: expected a list, got {value!r}')
+                try:
+                    values[f.name] = tuple(str(v) if strings else float(v) for v in value)
+                except (TypeError, ValueError) as exc:
+                    raise ValueError(f'parameter {f.name}: expected a list of '
+                                     f'{"strings" if strings else "numbers"}, got '
+                                     f'{value!r}') from exc
+            else:
+                # Dynamic typing so that 5 and 5.0 both work for a float parameter.
+                raw = self.declare_parameter(
+                    f.name, default, ParameterDescriptor(dynamic_typing=True)).value
+                try:
+                    values[f.name] = type(default)(raw) if not isinstance(default, bool) \
+                        else _as_bool(raw, f.name)
+                except (TypeError, ValueError) as exc:
+                    raise ValueError(f'parameter {f.name}: expected {type(default).__name__}, '
+                                     f'got {raw!r}') from exc
+        return cls(**values)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_joint_state(self, msg: JointState):
+        try:
+            pose = self.kinematics.tool_pose_from_joint_state(msg.name, msg.position)
+        except ValueError as exc:
+            self.kinematics_errors += 1
+            self.get_logger().error(f'joint state not usable: {exc}',
+                                    throttle_duration_sec=2.0)
+            return
+        with self.lock:
+            self.measured = pose
+            self.measured_at = time.monotonic()
+            self.joint_state = msg
+            if not self.filter.has_anchor and not self.filter.estop_latched:
+                if self.filter.set_anchor(pose):
+                    if self.home is None:
+                        self.home = pose.copy()
+                    self.mode = 'running'
+                    self.get_logger().info(
+                        f'first joint state: tool at {pose.translation.round(4).tolist()}; '
+                        'forwarding targets')
+                else:
+                    self.reason = (f'tool at {pose.translation.round(3).tolist()} is outside '
+                                   'the workspace box: nothing is forwarded')
+                    self.get_logger().error(self.reason, throttle_duration_sec=5.0)
+
+    def _stale(self, now: float) -> bool:
+        return self.measured_at is None or \
+            now - self.measured_at > self.params.joint_state_timeout
+
+    def _on_target(self, msg: PoseStamped):
+        now = time.monotonic()
+        with self.lock:
+            if self.mode != 'running':
+                self.filter.refuse()
+                self.targets_dropped_reset += 1
+                return
+            if msg.header.frame_id and msg.header.frame_id != self.params.base_frame:
+                self.filter.refuse()
+                self.get_logger().warning(
+                    f'target in frame {msg.header.frame_id!r} refused: expected '
+                    f'{self.params.base_frame!r}', throttle_duration_sec=2.0)
+                return
+            if self._stale(now):
+                self.filter.refuse()
+                self.get_logger().warning('target refused: no fresh joint state',
+                                          throttle_duration_sec=2.0)
+                return
+            try:
+                target = pose_to_se3(msg.pose)
+            except ValueError:
+                # NaN / inf / zero quaternion: the conversion refuses it; count it as such.
+                self.filter.counts.targets_offered += 1
+                self.filter.counts.rejected_nonfinite += 1
+                self.get_logger().warning('target with non-finite values refused',
+                                          throttle_duration_sec=2.0)
+                return
+            accepted, why = self.filter.offer(target, now)
+            if not accepted:
+                self.get_logger().warning(f'target refused: {why}', throttle_duration_sec=2.0)
+                return
+            if msg.header.stamp != self.target_stamp:
+                self.step += 1
+            self.target_stamp = msg.header.stamp
+
+    # ------------------------------------------------------------------ control period
+    def _on_control(self):
+        now = time.monotonic()
+        with self.lock:
+            stale = self._stale(now)
+            if stale != self._last_stale and self.filter.has_anchor:
+                self._last_stale = stale
+                if stale:
+                    self.get_logger().error('joint states stopped: holding the pose')
+                else:
+                    self.get_logger().info('joint states are back')
+            if stale:
+                self.filter.hold()
+            if self.mode == 'homing':
+                self.filter.last_target_time = now  # the bridge's own goal: keep it alive
+            command = self.filter.tick(now)
+            if command.mode != self._last_mode:
+                self._last_mode = command.mode
+                self._publish_diagnostics()
+            if command.pose is not None:
+                out = PoseStamped()
+                out.header.stamp = self.get_clock().now().to_msg()
+                out.header.frame_id = self.params.base_frame
+                se3_to_pose(command.pose, out.pose)
+                self.cmd_pub.publish(out)
+            if self.measured is not None and not stale:
+                self.state_pub.publish(self._robot_state())
+
+    def _robot_state(self) -> RobotState:
+        msg = RobotState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.params.base_frame
+        msg.episode = self.episode
+        msg.step = self.step
+        msg.target_stamp = self.target_stamp
+        se3_to_pose(self.measured, msg.tool_pose)
+        msg.object_names = [name for name, _ in self.scene]
+        msg.object_poses = [se3_to_pose(pose) for _, pose in self.scene]
+        if self.joint_state is not None:
+            msg.joint_state = self.joint_state
+        msg.collision = msg.spill = msg.success = msg.timeout = False
+        return msg
+
+    # ------------------------------------------------------------------ services
+    def _on_estop(self, request, response):
+        with self.lock:
+            self.filter.estop('service call')
+            self.confirmed.set()  # wakes a waiting reset, which then sees the e-stop
+        self.get_logger().error('E-STOP latched: holding the pose until ~/reset_estop')
+        self._publish_diagnostics()
+        response.success = True
+        response.message = 'e-stop latched: motion blocked until ~/reset_estop'
+        return response
+
+    def _on_reset_estop(self, request, response):
+        with self.lock:
+            measured = None if self._stale(time.monotonic()) else self.measured
+            if measured is None and self.filter.estop_latched:
+                response.success, response.message = False, 'no fresh joint state: not reset'
+                return response
+            response.success, response.message = self.filter.reset_estop(measured)
+        if response.success:
+            self.get_logger().warning('e-stop reset: targets are forwarded again')
+        self._publish_diagnostics()
+        return response
+
+    def _on_confirm(self, request, response):
+        with self.lock:
+            waiting = self.mode == 'confirming'
+            if waiting:
+                self.confirmed.set()
+        response.success = waiting
+        response.message = ('scene reset confirmed' if waiting else
+                            f'no reset is waiting for confirmation (bridge is {self.mode})')
+        return response
+
+    def _fail_reset(self, response, message: str):
+        with self.lock:
+            self.mode = 'running' if self.filter.has_anchor else 'starting'
+            self.filter.set_motion_limits()
+            self.filter.hold()
+        self.get_logger().error(f'/robot/reset failed: {message}')
+        response.success = False
+        response.message = message
+        self._publish_diagnostics()
+        return response
+
+    def _on_reset(self, request, response):
+        p = self.params
+        log = self.get_logger()
+        with self.lock:
+            if self.filter.estop_latched:
+                return self._fail_reset(response, 'e-stop latched: call ~/reset_estop first')
+            if self.home is None or not self.filter.has_anchor:
+                return self._fail_reset(response, 'no usable joint state yet')
+            self.mode = 'homing'
+            self.confirmed.clear()
+            self.filter.set_motion_limits(p.home_speed * self.period,
+                                          p.home_angular_speed * self.period)
+            self.filter.set_goal(self.home, time.monotonic())
+        log.info(f'episode {request.episode}: moving home slowly')
+        self._publish_diagnostics()
+        deadline = time.monotonic() + p.home_timeout
+        while True:
+            with self.lock:
+                if self.filter.estop_latched:
+                    return self._fail_reset(response, 'e-stop during the move home')
+                arrived = self.filter.at_goal() and self.measured is not None and \
+                    self._near_home(self.measured)
+            if arrived:
+                break
+            if time.monotonic() > deadline or not self.context.ok():
+                return self._fail_reset(response, f'home not reached within {p.home_timeout:g} s')
+            time.sleep(self.period)
+        with self.lock:
+            self.filter.set_motion_limits()
+            self.filter.hold()
+            self.mode = 'confirming' if p.confirm_reset else 'running'
+        if p.confirm_reset:
+            log.warning(f'episode {request.episode}: robot at home. Put the scene back, then '
+                        'confirm (operator key r, or call /robot/confirm_scene_reset)')
+            self._publish_diagnostics()
+            start = time.monotonic()
+            while not self.confirmed.wait(0.1):
+                if not self.context.ok():
+                    return self._fail_reset(response, 'shutting down')
+                if p.confirm_timeout and time.monotonic() - start > p.confirm_timeout:
+                    return self._fail_reset(response, f'scene reset not confirmed within '
+                                                      f'{p.confirm_timeout:g} s')
+            with self.lock:
+                if self.filter.estop_latched:
+                    return self._fail_reset(response, 'e-stop while waiting for confirmation')
+        with self.lock:
+            self.mode = 'running'
+            self.episode = request.episode
+            self.step = 0
+            self.target_stamp = TimeMsg()
+            response.initial_state = self._robot_state()
+        note = '' if request.seed < 0 else f' (seed {request.seed} ignored: the real scene ' \
+                                            'is set up by hand)'
+        response.success = True
+        response.message = f'episode {request.episode}: robot at home, scene confirmed{note}'
+        log.info(response.message)
+        self._publish_diagnostics()
+        return response
+
+    def _near_home(self, pose) -> bool:
+        dt, dr = pose_distance(pose, self.home)
+        return dt <= self.params.home_tolerance and dr <= self.params.home_angular_tolerance
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_diagnostics(self):
+        with self.lock:
+            status = DiagnosticStatus()
+            status.name = DIAGNOSTIC_NAME
+            status.hardware_id = self.kin_params.robot_model
+            now = time.monotonic()
+            stale = self._stale(now)
+            if self.filter.estop_latched:
+                status.level = DiagnosticStatus.ERROR
+                status.message = f'E-STOP latched ({self.filter.estop_reason})'
+            elif not self.filter.has_anchor:
+                status.level = DiagnosticStatus.ERROR
+                status.message = self.reason or 'no joint state yet: nothing is forwarded'
+            elif stale:
+                status.level = DiagnosticStatus.ERROR
+                status.message = 'joint states stopped: holding'
+            elif self.mode == 'confirming':
+                status.level = DiagnosticStatus.WARN
+                status.message = 'robot at home: reset the scene, then confirm'
+            elif self.mode == 'homing':
+                status.level = DiagnosticStatus.OK
+                status.message = 'moving home'
+            elif self.filter.watchdog_expired:
+                status.level = DiagnosticStatus.WARN
+                status.message = 'watchdog: targets stopped, holding the last safe pose'
+            else:
+                status.level = DiagnosticStatus.OK
+                status.message = f'running ({self._last_mode or "idle"})'
+            values = {'mode': self.mode, 'command': self._last_mode or '',
+                      'episode': self.episode, 'step': self.step,
+                      'estop_latched': self.filter.estop_latched,
+                      'kinematics_errors': self.kinematics_errors,
+                      'targets_dropped_during_reset': self.targets_dropped_reset,
+                      **self.filter.counts.as_dict()}
+            status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+            msg = DiagnosticArray()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.status = [status]
+        self.diag_pub.publish(msg)
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(
+        prog='ros2 run sct_sim sara_bridge',
+        description='Hardware bridge for a 7-DoF arm with a Cartesian controller: /joint_states '
+                    '-> /robot/state, /robot/target_pose -> <controller>/target_frame through '
+                    'a safety layer (workspace box, per-period limits, NaN rejection, watchdog, '
+                    'e-stop ~/estop ~/reset_estop), /robot/reset with operator confirmation '
+                    '(/robot/confirm_scene_reset), /diagnostics. Parameters: see '
+                    'config/bridge.yaml and docs/real-robot.md.')
+    return p.parse_args(argv)
+
+
+def main(argv=None):
+    argv = sys.argv if argv is None else argv
+    parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = SaraBridge()
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(f'sara_bridge: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
