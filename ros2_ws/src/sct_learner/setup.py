@@ -26,6 +26,7 @@ setup(
             'record = sct_learner.bags.record_node:main',
             'replay = sct_learner.bags.replay_node:main',
             'analyze = sct_learner.bags.analyze:console_main',
+            'operator = sct_learner.operator_node:main',
         ],
     },
 )
