@@ -1,11 +1,10 @@
-"""The ROS-free bag library: types, writing, crash tolerance, episode table, plots, replay timing."""
+"""The ROS-free bag library: types, writing, crash tolerance, episode table, plots, replay."""
 import dataclasses
 import json
 import os
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +15,7 @@ from sct_learner.bags import (GRAPH_TOPICS, BagError, BagWriter, WriterParams,
                               is_complete, iter_decoded, iter_messages, open_bag, recover,
                               topic_counts)
 from sct_learner.bags import analyze
-from sct_learner.bags.episodes import compare_with_log, read_episode_log, write_jsonl
+from sct_learner.bags.episodes import compare_with_log, read_episode_log
 from sct_learner.bags.plots import group_curve, plot_learning_curves, trailing_mean
 from sct_learner.bags.reader import BagMessage, complete_records_end, storage_files
 from sct_learner.bags.replay import ReplayParams, replay_schedule
@@ -413,8 +412,7 @@ def test_analyze_writes_tables_and_curves_and_checks_a_log(tmp_path, capsys):
     # A log that disagrees makes the command fail and say where.
     bad = read_episode_log(runs[0])
     bad[0]['outcome'] = 'collision' if bad[0]['outcome'] != 'collision' else 'success'
-    write_jsonl_rows = ''.join(json.dumps(row) + '\n' for row in bad)
-    runs[0].write_text(write_jsonl_rows)
+    runs[0].write_text(''.join(json.dumps(row) + '\n' for row in bad))
     rc = analyze.main(['analyze', str(tmp_path / 'run1'), '-o', str(out), '--no-plot',
                        '--compare', str(runs[0])])
     assert rc == 1

@@ -160,12 +160,16 @@ def test_sigkill_leaves_a_bag_with_the_completed_episodes(ros, start_node, tmp_p
     assert [(r.episode, r.outcome, r.length, r.ret) for r in table[:3]] == [
         (row['episode'], row['outcome'], row['length'], pytest.approx(row['return']))
         for row in log]
-    # Every message of the three episodes is there, in order and with its values.
+    # Every message of the three episodes is there, in order on its topic, with its values
+    # (DDS keeps the order per topic, not across topics published back to back).
     kept = list(iter_decoded(bag))
     assert len(kept) >= end_of_3 + 1
-    for m, (topic, _, msg) in zip(messages[:end_of_3 + 1], kept):
-        assert topic == m.topic
-        assert_msg_equal(m.msg, msg, topic)
+    for topic in GRAPH_TOPICS:
+        sent = [m.msg for m in messages[:end_of_3 + 1] if m.topic == topic]
+        got = [msg for t, _, msg in kept if t == topic]
+        assert len(got) >= len(sent)
+        for a, b in zip(sent, got):
+            assert_msg_equal(a, b, topic)
     # analyze repairs it in place into a complete bag.
     done = subprocess.run([str(executable('sct_learner', 'analyze')), str(bag), '--repair',
                            '--no-plot', '-o', str(tmp_path / 'analysis')],

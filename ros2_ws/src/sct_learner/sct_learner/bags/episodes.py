@@ -183,7 +183,8 @@ def _record(acc: _Acc, bag_start_ns: int) -> EpisodeRecord:
         for _, (stamp, status) in steps:
             for name in status.constraints_acted:
                 constraint_counts[name] = constraint_counts.get(name, 0) + 1
-            seconds_in_state[state] = seconds_in_state.get(state, 0.0) + max(0, stamp - since) * 1e-9
+            spent = max(0, stamp - since) * 1e-9
+            seconds_in_state[state] = seconds_in_state.get(state, 0.0) + spent
             state, since = status.state, stamp
             steps_in_state[state] = steps_in_state.get(state, 0) + 1
     return EpisodeRecord(

@@ -119,10 +119,11 @@ class Recorder(Node):
             offered = offered._replace(durability=QosDurability.TRANSIENT_LOCAL)
         self.bag.add_topic(topic, msgtype, offered)
         write = self.bag.write
+        clock = self.get_clock()
         flush_now = topic == OUTCOME_TOPIC
 
         def on_message(data, topic=topic):
-            write(topic, time.time_ns(), data)
+            write(topic, clock.now().nanoseconds, data)
             self.received += 1
             self.last_receive = time.monotonic()
             if flush_now:
