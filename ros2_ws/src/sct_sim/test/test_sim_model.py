@@ -1,0 +1,123 @@
+"""The MJCF scene: it compiles, runs without MuJoCo warnings, and pinocchio reads the same arm."""
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from sct_sim import robot, scene
+
+
+@pytest.fixture(scope='module')
+def model():
+    return scene.build_model()
+
+
+def warnings_of(data):
+    return {mujoco.mjtWarning(i).name: data.warning[i].number
+            for i in range(len(data.warning)) if data.warning[i].number}
+
+
+def test_scene_compiles_with_the_published_numbers(model):
+    ix = scene.SceneIndex(model)
+    assert model.opt.timestep == pytest.approx(0.001)
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    arm_bodies = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in scene.ARM_BODIES]
+    assert model.body_mass[arm_bodies].sum() == pytest.approx(30.61)
+    assert ix.joint_range[:, 1] == pytest.approx(
+        [2.96706, 2.0944, 2.96706, 2.0944, 2.96706, 2.0944, 3.05433])
+    assert model.jnt_actfrcrange[model.actuator_trnid[ix.arm_actuators, 0], 1] == pytest.approx(
+        robot.TORQUE_LIMITS)
+    balls = model.body_mass[ix.ball_bodies]
+    assert balls == pytest.approx([0.0027, 0.0027])
+    assert model.geom_size[ix.ball_geoms, 0] == pytest.approx([0.02, 0.02])
+    assert model.geom_solref[ix.ball_geoms].tolist() == [[-80000.0, -28.0]] * 2
+    # Visual geoms never collide; collision geoms sit in group 3.
+    visual = (model.geom_contype == 0) & (model.geom_conaffinity == 0)
+    assert set(model.geom_group[visual]) <= {2}
+    assert set(model.geom_group[~visual]) <= {0, 2, 3}  # the floor plane is drawn and collides
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, 'home') >= 0
+
+
+def test_one_second_of_random_control_gives_no_warning(model):
+    ix = scene.SceneIndex(model)
+    data = mujoco.MjData(model)
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, 'home')
+    mujoco.mj_resetDataKeyframe(model, data, key)
+    rng = np.random.default_rng(0)
+    lo, hi = ix.ctrl_range[:, 0], ix.ctrl_range[:, 1]
+    for _ in range(20):                       # 20 x 50 ms
+        data.ctrl[ix.arm_actuators] = rng.uniform(lo, hi)
+        mujoco.mj_step(model, data, nstep=50)
+    assert data.time == pytest.approx(1.0)
+    assert warnings_of(data) == {}
+    assert np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
+
+
+def test_pinocchio_and_mujoco_forward_kinematics_agree(model):
+    data = mujoco.MjData(model)
+    ix = scene.SceneIndex(model)
+    kin = robot.build_pinocchio_model(robot.tool_placement_from_mujoco(model))
+    kdata = kin.createData()
+    assert kin.nq == 7
+    tip = kin.getFrameId(robot.TOOL_FRAME)
+    flange = kin.getFrameId(scene.FLANGE_SITE)
+    links = [(kin.getFrameId(b), mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b))
+             for b in scene.ARM_BODIES[1:]]
+    rng = np.random.default_rng(1)
+    worst = 0.0
+    for _ in range(200):
+        q = rng.uniform(kin.lowerPositionLimit, kin.upperPositionLimit)
+        data.qpos[ix.arm_qpos] = q
+        mujoco.mj_kinematics(model, data)
+        pin.framesForwardKinematics(kin, kdata, q)
+        for frame, site in ((tip, ix.thermos_tip), (flange, ix.flange)):
+            worst = max(worst, np.abs(kdata.oMf[frame].translation - data.site_xpos[site]).max())
+            assert np.abs(kdata.oMf[frame].rotation
+                          - data.site_xmat[site].reshape(3, 3)).max() < 1e-9
+        for frame, body in links:
+            worst = max(worst, np.abs(kdata.oMf[frame].translation - data.xpos[body]).max())
+    assert worst < 1e-9
+
+
+def test_pinocchio_reads_the_arm_inertias_and_limits(model):
+    kin = robot.build_pinocchio_model(robot.tool_placement_from_mujoco(model))
+    masses = [kin.inertias[i].mass for i in range(1, 8)]
+    assert masses == pytest.approx([5.76, 6.35, 3.5, 3.5, 3.5, 1.8, 1.2])
+    assert kin.effortLimit == pytest.approx(robot.TORQUE_LIMITS)
+    assert kin.velocityLimit == pytest.approx(robot.VELOCITY_LIMITS)
+    assert kin.upperPositionLimit == pytest.approx(
+        [2.96706, 2.0944, 2.96706, 2.0944, 2.96706, 2.0944, 3.05433])
+    # The home keyframe of iiwa14.xml puts the flange at (0.669, 0, 0.285), tool z (0.707, 0, -0.707).
+    data = kin.createData()
+    pin.framesForwardKinematics(kin, data, robot.HOME)
+    flange = data.oMf[kin.getFrameId(scene.FLANGE_SITE)]
+    assert flange.translation == pytest.approx([0.669, 0.0, 0.285], abs=1e-3)
+    assert flange.rotation[:, 2] == pytest.approx([0.7071, 0.0, -0.7071], abs=1e-3)
+
+
+def test_gravity_compensation_matches_the_arm_gravity_torques(model):
+    """MuJoCo's gravcomp (through the actuators) equals pinocchio's gravity torques of the arm
+    plus the tool, so the servos hold the arm without sagging."""
+    data = mujoco.MjData(model)
+    ix = scene.SceneIndex(model)
+    kin = robot.build_pinocchio_model(robot.tool_placement_from_mujoco(model))
+    # Add the tool (gripper and thermos) to link7's inertia for the comparison.
+    tool = pin.Inertia.Zero()
+    mujoco.mj_kinematics(model, data)
+    link7 = pin.SE3(data.xmat[ix.link7].reshape(3, 3).copy(), data.xpos[ix.link7].copy())
+    for name in scene.TOOL_BODIES:
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        body = pin.SE3(pin.Quaternion(*model.body_iquat[b]).matrix(), model.body_ipos[b].copy())
+        world = pin.SE3(data.xmat[b].reshape(3, 3).copy(), data.xpos[b].copy()) * body
+        inertia = pin.Inertia(model.body_mass[b], np.zeros(3), np.diag(model.body_inertia[b]))
+        tool += link7.actInv(world).act(inertia)
+    kin.inertias[7] = kin.inertias[7] + tool
+    kdata = kin.createData()
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        q = rng.uniform(kin.lowerPositionLimit, kin.upperPositionLimit) * 0.8
+        data.qpos[ix.arm_qpos] = q
+        data.qvel[:] = 0.0
+        mujoco.mj_forward(model, data)
+        expected = pin.computeGeneralizedGravity(kin, kdata, q)
+        assert data.qfrc_gravcomp[ix.arm_qvel] == pytest.approx(expected, abs=1e-6)
