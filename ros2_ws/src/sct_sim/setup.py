@@ -12,9 +12,10 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/models', glob('models/*.xml')),
+        ('share/' + PACKAGE + '/models', glob(PACKAGE + '/models/*.xml')),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
     ],
+    package_data={PACKAGE: ['models/*.xml']},
     install_requires=['setuptools'],
     zip_safe=False,
     maintainer='RL-SCT maintainers',
@@ -25,6 +26,9 @@ setup(
         'console_scripts': [
             'sara_bridge = sct_sim.bridge_node:main',
             'sim_driver = sct_sim.driver_node:main',
+            'sim = sct_sim.sim_node:main',
+            'render = sct_sim.render:main',
+            'view = sct_sim.viewer:main',
         ],
     },
 )

@@ -1,0 +1,362 @@
+"""The pouring simulation: MuJoCo scene + Cartesian controller + events, one RL step at a time.
+
+``PouringSim.reset(seed)`` draws a mug position on the table and an upright thermos start pose
+near it from an explicit ``numpy.random.Generator``, puts the arm there with an IK solve, drops
+the two balls into the thermos and lets them settle.  ``PouringSim.step(target)`` runs
+``ticks_per_step`` controller ticks (100 Hz) towards the target tool pose, each tick being
+``1 / (control_rate * timestep)`` physics steps, and reports the measured tool pose, the scene
+frames and the episode events.  Same seed and same targets give the same episode, bit for bit.
+
+All poses are pinocchio SE3 in the world frame, which is the robot base frame.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+from sct_core import Events
+
+from sct_sim import robot as robot_mod
+from sct_sim import scene as scene_mod
+from sct_sim.controller import CartesianController, ControllerParams, TargetCheck
+from sct_sim.events import EventFlags, EventMonitor, EventParams
+
+
+@dataclass
+class SimParams:
+    """Parameters of the pouring simulation."""
+
+    timestep: float = 0.001
+    """Physics time step (s)."""
+    control_rate: float = 100.0
+    """Controller ticks per second (Hz); 1 / (control_rate * timestep) must be an integer."""
+    ticks_per_step: int = 10
+    """Controller ticks per RL step (10 ticks of 10 ms: one step is 0.1 s)."""
+    max_steps: int = 150
+    """Steps after which an episode ends with a timeout (0: no limit)."""
+    mug_center: tuple = (0.72, 0.0)
+    """Centre of the box the mug's (x, y) position is drawn from, on the table (m)."""
+    mug_range: tuple = (0.06, 0.08)
+    """Half-widths of that box in x and y (m); (0, 0) places the mug at mug_center."""
+    mug_yaw_range: float = 0.0
+    """The mug's rotation about z is drawn from [-mug_yaw_range, mug_yaw_range] (rad)."""
+    start_offset_low: tuple = (-0.08, 0.25, 0.18)
+    """Lower corner of the box the thermos-tip start position is drawn from, relative to the
+    mug tip in world axes (m): by default on the +y side of the mug, 0.3-0.46 m away, with
+    the upright thermos's bottom 125-225 mm above the table."""
+    start_offset_high: tuple = (0.08, 0.35, 0.28)
+    """Upper corner of that box (m)."""
+    start_yaw_range: float = 0.0
+    """The upright thermos's start rotation about z is drawn from +-start_yaw_range (rad); at 0
+    the thermos-tip frame starts parallel to the world frame."""
+    settle_time: float = 0.3
+    """Physics time after a reset, with the arm holding still, for the balls to settle (s)."""
+    events: EventParams = field(default_factory=EventParams)
+    """Thresholds of the success and spill detection."""
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    """Controller parameters; its control_rate is replaced by this object's control_rate."""
+
+    def __post_init__(self):
+        if not 0 < self.timestep <= 0.01:
+            raise ValueError(f'timestep must be in (0, 0.01] s, got {self.timestep}')
+        if not self.control_rate > 0:
+            raise ValueError(f'control_rate must be > 0, got {self.control_rate}')
+        substeps = 1.0 / (self.control_rate * self.timestep)
+        if abs(substeps - round(substeps)) > 1e-6 or round(substeps) < 1:
+            raise ValueError(f'1 / (control_rate * timestep) must be a whole number, got '
+                             f'{substeps} (control_rate {self.control_rate}, timestep '
+                             f'{self.timestep})')
+        if int(self.ticks_per_step) < 1 or int(self.ticks_per_step) != self.ticks_per_step:
+            raise ValueError(f'ticks_per_step must be an integer >= 1, got {self.ticks_per_step}')
+        if int(self.max_steps) < 0 or int(self.max_steps) != self.max_steps:
+            raise ValueError(f'max_steps must be an integer >= 0, got {self.max_steps}')
+        for name, n in (('mug_center', 2), ('mug_range', 2), ('start_offset_low', 3),
+                        ('start_offset_high', 3)):
+            value = getattr(self, name)
+            if len(value) != n or not all(np.isfinite(value)):
+                raise ValueError(f'{name} must be {n} finite numbers, got {value!r}')
+        if min(self.mug_range) < 0:
+            raise ValueError(f'mug_range must be >= 0, got {self.mug_range}')
+        if any(lo > hi for lo, hi in zip(self.start_offset_low, self.start_offset_high)):
+            raise ValueError(f'start_offset_low {self.start_offset_low} exceeds '
+                             f'start_offset_high {self.start_offset_high}')
+        for name in ('mug_yaw_range', 'start_yaw_range', 'settle_time'):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f'{name} must be >= 0, got {getattr(self, name)}')
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per controller tick."""
+        return int(round(1.0 / (self.control_rate * self.timestep)))
+
+    @property
+    def step_duration(self) -> float:
+        """Simulated time of one RL step (s)."""
+        return self.ticks_per_step / self.control_rate
+
+
+@dataclass
+class SimObservation:
+    """The measured state after a reset or a step."""
+
+    tool_pose: pin.SE3
+    """Thermos tip in the world (robot base) frame."""
+    scene: dict
+    """Scene frames in the world frame: "mug_tip" (centre of the mug rim)."""
+    q: np.ndarray
+    """Arm joint positions (rad, 7)."""
+    dq: np.ndarray
+    """Arm joint velocities (rad/s, 7)."""
+    tau: np.ndarray
+    """Arm joint torques from the servos including gravity compensation (N m, 7)."""
+    events: Events
+    """Event flags (success, spill, collision, timeout)."""
+    detail: str
+    """What set the event flags, or why a target was refused; empty when nothing happened."""
+    step: int
+    """Steps taken in this episode (0 after a reset)."""
+    time: float
+    """Simulated time since the reset (s)."""
+    balls: np.ndarray
+    """Ball centre positions in the world frame (2 x 3, m)."""
+    ball_places: tuple
+    """Where each ball is: 'thermos', 'mug' or 'outside'."""
+    target_rejected: bool = False
+    """True when this step's target was refused (out of reach) and the previous one was held."""
+
+    @property
+    def done(self) -> bool:
+        """True once the episode ended (success, spill, collision or timeout)."""
+        e = self.events
+        return e.success or e.spill or e.collision or e.timeout
+
+
+def _rot_z(angle: float) -> np.ndarray:
+    return pin.exp3(np.array([0.0, 0.0, angle]))
+
+
+def _se3(xmat, xpos) -> pin.SE3:
+    return pin.SE3(np.array(xmat, dtype=float).reshape(3, 3), np.array(xpos, dtype=float))
+
+
+class PouringSim:
+    """The pouring task in MuJoCo (ROS-free).  See the module docstring."""
+
+    def __init__(self, params: SimParams | None = None, rng: np.random.Generator | None = None):
+        self.params = params or SimParams()
+        self.rng = rng if rng is not None else np.random.default_rng()
+        spec = scene_mod.build_spec()
+        spec.option.timestep = self.params.timestep
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.index = scene_mod.SceneIndex(self.model)
+        self.kinematics = robot_mod.build_pinocchio_model(
+            robot_mod.tool_placement_from_mujoco(self.model))
+        ctrl_params = dataclasses.replace(self.params.controller,
+                                          control_rate=self.params.control_rate)
+        ix = self.index
+        self.controller = CartesianController(self.kinematics, ix.kp, ix.kv, ix.ctrl_range,
+                                              ctrl_params)
+        self.monitor = EventMonitor(self.model, ix, self.params.events)
+        self._mug_tip_local = pin.SE3(
+            _rot_from_quat(self.model.site_quat[ix.mug_tip]), self.model.site_pos[ix.mug_tip].copy())
+        self._tick_dt = 1.0 / self.params.control_rate
+        self._step = 0
+        self._ticks_in_step = 0
+        self._rejection = ''
+        self._time = 0.0
+        self._events = Events()
+        self._detail = ''
+        self._done = True
+        self._last = None
+        self.total_time = 0.0
+        """Simulated time since this object was made, over all episodes and settling (s)."""
+        self.mug_pose = pin.SE3.Identity()
+        self.start_pose = pin.SE3.Identity()
+
+    # ------------------------------------------------------------------ episode
+    def sample_scene(self) -> tuple[pin.SE3, pin.SE3]:
+        """Draw (mug body pose, thermos-tip start pose) from the generator."""
+        p = self.params
+        rng = self.rng
+        centre = np.asarray(p.mug_center, float)
+        half = np.asarray(p.mug_range, float)
+        xy = centre + rng.uniform(-1.0, 1.0, 2) * half
+        mug_yaw = rng.uniform(-p.mug_yaw_range, p.mug_yaw_range) if p.mug_yaw_range else 0.0
+        offset = rng.uniform(np.asarray(p.start_offset_low, float),
+                             np.asarray(p.start_offset_high, float))
+        start_yaw = rng.uniform(-p.start_yaw_range, p.start_yaw_range) if p.start_yaw_range else 0.0
+        mug = pin.SE3(_rot_z(mug_yaw), np.array([xy[0], xy[1], 0.0]))
+        mug_tip = mug * self._mug_tip_local
+        start = pin.SE3(_rot_z(start_yaw), mug_tip.translation + offset)
+        return mug, start
+
+    def reset(self, seed: int | None = None) -> SimObservation:
+        """Start an episode; `seed` reseeds the generator (None keeps it running)."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        m, d, ix = self.model, self.data, self.index
+        mujoco.mj_resetData(m, d)
+        mug, start = self.sample_scene()
+        d.mocap_pos[ix.mug_mocap] = mug.translation
+        d.mocap_quat[ix.mug_mocap] = pin.Quaternion(mug.rotation).coeffs()[[3, 0, 1, 2]]
+        q0, err = self.controller.solve(start, robot_mod.READY)
+        if err > 1e-6:
+            raise ValueError(f'start pose {start.translation.tolist()} is not reachable '
+                             f'(IK error {err:.2e}); check start_offset_low/high and mug_range')
+        d.qpos[ix.arm_qpos] = q0
+        d.qvel[:] = 0.0
+        d.ctrl[ix.arm_actuators] = q0
+        mujoco.mj_kinematics(m, d)
+        self._place_balls()
+        mujoco.mj_forward(m, d)
+        self.controller.reset(q0)
+        self.mug_pose = mug
+        self.start_pose = start
+        self.monitor.reset()
+        settle_ticks = int(round(self.params.settle_time * self.params.control_rate))
+        for _ in range(settle_ticks):
+            self._tick()
+        self.monitor.reset()
+        self._step = 0
+        self._ticks_in_step = 0
+        self._rejection = ''
+        self._time = 0.0
+        self._events = Events()
+        self._detail = ''
+        self._done = False
+        self._last = self._observe(False)
+        return self._last
+
+    def _place_balls(self) -> None:
+        """Stack the two balls on the thermos floor (the bore is too narrow for them side by side)."""
+        m, d, ix = self.model, self.data, self.index
+        shape, r = scene_mod.THERMOS_SHAPE, scene_mod.BALL_RADIUS
+        lateral = shape.inner_radius - r - 0.001
+        rise = np.sqrt((2 * r) ** 2 - (2 * lateral) ** 2) + 0.002
+        local = [np.array([lateral, 0.0, shape.bottom + r + 0.001]),
+                 np.array([-lateral, 0.0, shape.bottom + r + 0.001 + rise])]
+        body = _se3(d.xmat[ix.thermos_body], d.xpos[ix.thermos_body])
+        for adr_q, adr_v, p_local in zip(ix.ball_qpos, ix.ball_qvel, local):
+            d.qpos[adr_q:adr_q + 3] = body.act(p_local)
+            d.qpos[adr_q + 3:adr_q + 7] = (1.0, 0.0, 0.0, 0.0)
+            d.qvel[adr_v:adr_v + 6] = 0.0
+
+    def _tick(self) -> EventFlags:
+        m, d, ix = self.model, self.data, self.index
+        d.ctrl[ix.arm_actuators] = self.controller.tick(d.qpos[ix.arm_qpos])
+        mujoco.mj_step(m, d, nstep=self.params.substeps)
+        self.total_time += self._tick_dt
+        return self.monitor.update(d, self._tick_dt)
+
+    def step(self, target: pin.SE3 | None = None) -> SimObservation:
+        """Run one RL step (``ticks_per_step`` ticks) towards the target tool pose (world frame).
+
+        None keeps the previous target.  Raises ValueError for a NaN/inf or non-rotation
+        target.  A target out of the arm's reach is refused: the arm keeps the previous target
+        and the observation says so.  After the episode ended the sim holds: no physics runs,
+        the step counter still advances and the final state is reported again.
+        """
+        self.begin_step(target)
+        return self.advance(self.params.ticks_per_step)
+
+    def begin_step(self, target: pin.SE3 | None = None) -> TargetCheck:
+        """Start the next step: count it and command its target (see step()).
+
+        step() is begin_step() then advance(ticks_per_step); the real-time node calls
+        begin_step() for every target it receives and advance(1) on its control timer.
+        """
+        if self._last is None:
+            raise ValueError('step() before the first reset()')
+        check = TargetCheck(True)
+        if not self._done and target is not None:
+            check = self.controller.set_target(target, duration=self.params.step_duration)
+        self._step += 1
+        self._ticks_in_step = 0
+        self._rejection = '' if check.accepted else check.reason
+        return check
+
+    def advance(self, ticks: int = 1) -> SimObservation:
+        """Run up to `ticks` controller ticks of the current step; stops at a terminal event.
+
+        A step reaching ``max_steps`` ends with a timeout once its ``ticks_per_step`` ticks
+        have run.  After the end of the episode no physics runs.
+        """
+        if self._last is None:
+            raise ValueError('advance() before the first reset()')
+        p = self.params
+        if self._done:
+            self._last = dataclasses.replace(self._last, step=self._step,
+                                             detail=self._detail or 'episode over: holding')
+            return self._last
+        flags = EventFlags()
+        for _ in range(int(ticks)):
+            flags = self._tick()
+            self._time += self._tick_dt
+            self._ticks_in_step += 1
+            if flags.terminal:
+                break
+        timeout = (bool(p.max_steps) and self._step >= p.max_steps and not flags.terminal
+                   and self._ticks_in_step >= p.ticks_per_step)
+        self._events = Events(success=flags.success, collision=flags.collision,
+                              spill=flags.spill, timeout=timeout)
+        details = [flags.detail] if flags.detail else []
+        if timeout:
+            details.append(f'step limit {p.max_steps} reached')
+        if self._rejection:
+            details.append(self._rejection)
+        self._detail = '; '.join(details)
+        self._done = flags.terminal or timeout
+        self._last = self._observe(bool(self._rejection))
+        return self._last
+
+    def observation(self) -> SimObservation:
+        """The last observation (after the last reset, step or advance)."""
+        if self._last is None:
+            raise ValueError('observation() before the first reset()')
+        return self._last
+
+    # ------------------------------------------------------------------ measurements
+    @property
+    def done(self) -> bool:
+        return self._done
+
+    @property
+    def step_count(self) -> int:
+        return self._step
+
+    def tool_pose(self) -> pin.SE3:
+        """Thermos-tip pose from the measured joints (pinocchio, same as MuJoCo's site)."""
+        return self.controller.forward(self.data.qpos[self.index.arm_qpos])
+
+    def mug_tip_pose(self) -> pin.SE3:
+        return self.mug_pose * self._mug_tip_local
+
+    def _observe(self, rejected: bool) -> SimObservation:
+        d, ix = self.data, self.index
+        balls = np.array([d.xpos[b] for b in ix.ball_bodies])
+        # Ball positions after the last physics step (xpos lags qpos by one step).
+        for i, adr in enumerate(ix.ball_qpos):
+            balls[i] = d.qpos[adr:adr + 3]
+        return SimObservation(
+            tool_pose=self.tool_pose(),
+            scene={scene_mod.MUG_TIP_SITE: self.mug_tip_pose()},
+            q=d.qpos[ix.arm_qpos].copy(),
+            dq=d.qvel[ix.arm_qvel].copy(),
+            tau=d.qfrc_actuator[ix.arm_qvel].copy(),
+            events=self._events,
+            detail=self._detail,
+            step=self._step,
+            time=self._time,
+            balls=balls,
+            ball_places=tuple(self.monitor.ball_places),
+            target_rejected=rejected,
+        )
+
+
+def _rot_from_quat(quat_wxyz) -> np.ndarray:
+    w, x, y, z = (float(v) for v in quat_wxyz)
+    return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()

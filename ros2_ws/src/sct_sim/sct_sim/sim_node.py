@@ -1,0 +1,251 @@
+"""sim node: the MuJoCo pouring simulation on the ROS graph.
+
+    /robot/target_pose (geometry_msgs/PoseStamped) -> PouringSim -> /robot/state (RobotState)
+    /robot/reset (sct_msgs/ResetRobot)                            -> /clock (rosgraph_msgs/Clock)
+                                                                   -> /sct/episode_outcome
+
+Modes (parameter ``mode``):
+
+* ``lockstep``: every received target is one RL step (``ticks_per_step`` controller ticks),
+  simulated as fast as the CPU allows; one RobotState answers it, with ``step`` incremented and
+  ``target_stamp`` = the target's header.stamp.
+* ``realtime``: the controller ticks on a steady wall-clock timer at the control rate with the
+  latest target; a RobotState is published every tick, carrying the number of targets received
+  (``step``) and the stamp of the latest one.
+
+/clock carries the simulated time (all episodes and the settling after each reset, never reset);
+RobotState and EpisodeOutcome stamps use it.  When an event ends an episode the sim, as the
+automatic judge (parameter ``judge``), publishes one EpisodeOutcome (source "sim"); a reset
+before the end publishes OUTCOME_ABORTED for the cut episode.  After the end it answers targets
+by holding: no physics runs until the next reset, so the judged outcome cannot change.
+
+Targets that cannot be used (NaN, a frame other than ``base_frame``, out of reach) are answered
+too (the arm holds its previous target) and the reason is in RobotState.event_detail.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sct_core.ros_conversions import pose_to_se3, se3_to_pose
+from sct_msgs.msg import EpisodeOutcome, RobotState
+from sct_msgs.srv import ResetRobot
+
+from sct_sim.pouring import PouringSim, SimParams
+from sct_sim.scene import ARM_JOINTS
+
+PARAMETERS = (
+    ('mode', 'lockstep', 'lockstep: one RL step per received target; realtime: tick at the '
+                         'control rate on a wall-clock timer with the latest target'),
+    ('seed', -1, 'seed of the scene randomisation at start-up (negative: from the OS)'),
+    ('max_steps', 150, 'steps after which an episode times out (0: no limit)'),
+    ('ticks_per_step', 10, 'controller ticks (10 ms each) per RL step'),
+    ('base_frame', 'base', 'frame_id of the robot base frame that poses are expressed in'),
+    ('judge', True, 'publish /sct/episode_outcome when an episode ends (off when a person '
+                    'judges with the operator node)'),
+)
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(
+        prog='sim', description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog='ROS parameters (--ros-args -p name:=value): ' + '; '.join(
+            f'{n} (default {d!r}): {doc}' for n, d, doc in PARAMETERS))
+    return parser.parse_args(argv)
+
+
+def sim_time(seconds: float) -> Time:
+    ns = int(round(seconds * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+def outcome_code(events) -> int:
+    # Same order as sct_core's Events.outcome(): collision, spill, success, timeout.
+    if events.collision:
+        return EpisodeOutcome.OUTCOME_COLLISION
+    if events.spill:
+        return EpisodeOutcome.OUTCOME_SPILL
+    if events.success:
+        return EpisodeOutcome.OUTCOME_SUCCESS
+    if events.timeout:
+        return EpisodeOutcome.OUTCOME_TIMEOUT
+    return EpisodeOutcome.OUTCOME_NONE
+
+class SimNode(Node):
+    """Holds the parameters, converts messages and calls PouringSim (see the module doc)."""
+
+    def __init__(self):
+        super().__init__('sim')
+        for name, default, doc in PARAMETERS:
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc))
+        gp = self.get_parameter
+        self.mode = str(gp('mode').value)
+        if self.mode not in ('lockstep', 'realtime'):
+            raise ValueError(f"parameter mode must be 'lockstep' or 'realtime', "
+                             f"got {self.mode!r}")
+        seed = int(gp('seed').value)
+        self.base_frame = str(gp('base_frame').value)
+        self.judge = bool(gp('judge').value)
+        params = SimParams(max_steps=int(gp('max_steps').value),
+                           ticks_per_step=int(gp('ticks_per_step').value))
+        rng = np.random.default_rng(seed if seed >= 0 else None)
+        self.sim = PouringSim(params, rng)
+        self.episode = None
+        self.judged = True
+        self.target_stamp = Time()
+        self.targets_dropped = 0
+
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.state_pub = self.create_publisher(RobotState, '/robot/state', qos)
+        self.clock_pub = self.create_publisher(ClockMsg, '/clock', qos)
+        self.outcome_pub = self.create_publisher(EpisodeOutcome, '/sct/episode_outcome', qos)
+        self.create_subscription(PoseStamped, '/robot/target_pose', self._on_target, qos)
+        self.create_service(ResetRobot, '/robot/reset', self._on_reset)
+        if self.mode == 'realtime':
+            self.create_timer(1.0 / params.control_rate, self._on_tick,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f'mode {self.mode}, {params.ticks_per_step} ticks of '
+            f'{1000.0 / params.control_rate:.0f} ms per step, physics '
+            f'{params.timestep * 1000:.1f} ms, max_steps {params.max_steps}, judge '
+            f'{self.judge}; waiting for /robot/reset')
+
+    # -------------------------------------------------------------- messages out
+    def _state_msg(self, obs) -> RobotState:
+        msg = RobotState()
+        msg.header.stamp = sim_time(self.sim.total_time)
+        msg.header.frame_id = self.base_frame
+        msg.episode = self.episode
+        msg.step = obs.step
+        msg.target_stamp = self.target_stamp
+        se3_to_pose(obs.tool_pose, msg.tool_pose)
+        msg.object_names = list(obs.scene)
+        msg.object_poses = [se3_to_pose(p) for p in obs.scene.values()]
+        js = msg.joint_state
+        js.header = msg.header
+        js.name = list(ARM_JOINTS)
+        js.position = obs.q.tolist()
+        js.velocity = obs.dq.tolist()
+        js.effort = obs.tau.tolist()
+        ev = obs.events
+        msg.collision, msg.spill = bool(ev.collision), bool(ev.spill)
+        msg.success, msg.timeout = bool(ev.success), bool(ev.timeout)
+        msg.event_detail = obs.detail
+        return msg
+
+    def _publish(self, obs) -> RobotState:
+        msg = self._state_msg(obs)
+        self.clock_pub.publish(ClockMsg(clock=msg.header.stamp))
+        self.state_pub.publish(msg)
+        if obs.done and not self.judged:
+            self._publish_outcome(outcome_code(obs.events), obs.detail, obs.step)
+        return msg
+
+    def _publish_outcome(self, code: int, note: str, steps: int) -> None:
+        self.judged = True
+        if not self.judge:
+            return
+        out = EpisodeOutcome(episode=self.episode, outcome=code, source='sim', note=note,
+                             steps=steps)
+        out.header.stamp = sim_time(self.sim.total_time)
+        out.header.frame_id = self.base_frame
+        self.outcome_pub.publish(out)
+        self.get_logger().info(f'episode {self.episode} ended after {steps} steps: '
+                               f'outcome {code} ({note})')
+
+    # -------------------------------------------------------------- messages in
+    def _target(self, msg):
+        """The target as SE3, or (None, reason) when it cannot be used."""
+        frame = msg.header.frame_id
+        if frame and frame != self.base_frame:
+            return None, f'target in frame {frame!r}, expected {self.base_frame!r}'
+        try:
+            pose = pose_to_se3(msg.pose)
+        except ValueError as exc:
+            return None, f'target rejected: {exc}'
+        return pose, ''
+
+    def _on_target(self, msg):
+        if self.episode is None:
+            self.targets_dropped += 1
+            self.get_logger().warning('target before the first /robot/reset: dropped',
+                                      throttle_duration_sec=5.0)
+            return
+        pose, reason = self._target(msg)
+        self.target_stamp = msg.header.stamp
+        try:
+            check = self.sim.begin_step(pose)
+        except ValueError as exc:  # e.g. a quaternion that is not a rotation
+            reason = f'target rejected: {exc}'
+            check = self.sim.begin_step(None)
+        if reason or not check.accepted:
+            self.get_logger().warning(reason or check.reason, throttle_duration_sec=2.0)
+        if self.mode == 'lockstep':
+            obs = self.sim.advance(self.sim.params.ticks_per_step)
+            if reason:
+                obs.detail = '; '.join(d for d in (obs.detail, reason) if d)
+            self._publish(obs)
+
+    def _on_tick(self):
+        if self.episode is None:
+            return
+        self._publish(self.sim.advance(1))
+
+    def _on_reset(self, request, response):
+        if self.episode is not None and not self.judged:
+            self._publish_outcome(EpisodeOutcome.OUTCOME_ABORTED,
+                                  f'reset to episode {request.episode} before the end',
+                                  self.sim.step_count)
+        try:
+            obs = self.sim.reset(seed=None if request.seed < 0 else int(request.seed))
+        except ValueError as exc:
+            response.success = False
+            response.message = f'reset failed: {exc}'
+            self.get_logger().error(response.message)
+            return response
+        self.episode = int(request.episode)
+        self.judged = False
+        self.target_stamp = Time()
+        state = self._publish(obs)
+        mug = obs.scene['mug_tip'].translation
+        tip = obs.tool_pose.translation
+        response.success = True
+        response.message = (f'mug tip at ({mug[0]:.3f}, {mug[1]:.3f}, {mug[2]:.3f}), '
+                            f'thermos tip at ({tip[0]:.3f}, {tip[1]:.3f}, {tip[2]:.3f})')
+        response.initial_state = state
+        self.get_logger().info(f'episode {self.episode}: {response.message}')
+        return response
+
+
+def main(args=None):
+    argv = sys.argv if args is None else args
+    parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:  # a bad parameter: nothing can run
+        get_logger('sim').fatal(str(exc))
+        raise SystemExit(1)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
