@@ -221,7 +221,7 @@ class OperatorDesk:
                        f'published in {left:.1f} s (u to undo)')
         if self.history:
             seen = ', '.join(f'{e}={o} ({s})' for e, o, s in self.history[-3:])
-            out.append(f'judged: {seen}')
+            out.append(f'outcomes on the topic: {seen}')
         out.append(rule)
         if self.message:
             out.append(f'> {self.message}')

@@ -35,10 +35,9 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -106,6 +105,18 @@ def _flat_poses(values, count: int, what: str):
     return [xyzquat_to_se3(*values[7 * i:7 * i + 7]) for i in range(count)]
 
 
+@dataclasses.dataclass
+class _ResetJob:
+    """A /robot/reset in progress: advanced by the control thread, awaited by the service."""
+
+    episode: int
+    seed: int
+    deadline: float
+    confirm_since: float = 0.0
+    done: threading.Event = dataclasses.field(default_factory=threading.Event)
+    result: tuple = (False, 'not finished', None)
+
+
 def _as_bool(value, name: str) -> bool:
     if isinstance(value, bool):
         return value
@@ -133,6 +144,7 @@ class SaraBridge(Node):
         self.home = _flat_poses(p.home_pose, 1, 'home_pose')[0] if len(p.home_pose) else None
         if self.home is not None and not in_box(self.home.translation, self.safety_params):
             raise ValueError(f'home_pose {list(p.home_pose)} lies outside the workspace box')
+        # Guards the state shared by the control thread and the /robot/reset thread.
         self.lock = threading.RLock()
         self.measured = None            # latest tool pose
         self.measured_at: Optional[float] = None
@@ -141,37 +153,36 @@ class SaraBridge(Node):
         self.step = 0
         self.target_stamp = TimeMsg()
         self.mode = 'starting'          # running | homing | confirming | starting
-        self.confirmed = threading.Event()
+        self._job: Optional[_ResetJob] = None
         self.reason = ''
         self.kinematics_errors = 0
         self.targets_dropped_reset = 0
         self._last_mode = None
         self._last_stale = False
+        self.ticks = 0
+        self._rate_mark = (time.monotonic(), 0)
+        self.measured_rate = 0.0
 
         topic = p.target_topic or (p.controller.rstrip('/') + '/target_frame')
         if not topic.startswith('/'):
             topic = '/' + topic
         self.target_topic = topic
-        control = MutuallyExclusiveCallbackGroup()
-        self.reset_group = MutuallyExclusiveCallbackGroup()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.cmd_pub = self.create_publisher(PoseStamped, topic, QOS)
         self.state_pub = self.create_publisher(RobotState, '/robot/state', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self.create_subscription(JointState, p.joint_states_topic, self._on_joint_state,
-                                 qos_profile_sensor_data, callback_group=control)
-        self.create_subscription(PoseStamped, '/robot/target_pose', self._on_target, QOS,
-                                 callback_group=control)
-        self.create_service(Trigger, '~/estop', self._on_estop, callback_group=control)
-        self.create_service(Trigger, '~/reset_estop', self._on_reset_estop,
-                            callback_group=control)
-        self.create_service(Trigger, '/robot/confirm_scene_reset', self._on_confirm,
-                            callback_group=control)
-        self.create_service(ResetRobot, '/robot/reset', self._on_reset,
-                            callback_group=self.reset_group)
-        self.create_timer(self.period, self._on_control, callback_group=control, clock=steady)
-        self.create_timer(1.0 / p.diagnostics_rate, self._publish_diagnostics,
-                          callback_group=control, clock=steady)
+                                 qos_profile_sensor_data)
+        self.create_subscription(PoseStamped, '/robot/target_pose', self._on_target, QOS)
+        self.create_service(Trigger, '~/estop', self._on_estop)
+        self.create_service(Trigger, '~/reset_estop', self._on_reset_estop)
+        self.create_service(Trigger, '/robot/confirm_scene_reset', self._on_confirm)
+        # /robot/reset waits (for the move home and the person) on a node of its own, spun on
+        # its own thread, so that this node's executor keeps the control period running.
+        self.reset_node = rclpy.create_node('sara_bridge_reset', context=self.context)
+        self.reset_node.create_service(ResetRobot, '/robot/reset', self._on_reset)
+        self.create_timer(self.period, self._on_control, clock=steady)
+        self.create_timer(1.0 / p.diagnostics_rate, self._publish_diagnostics, clock=steady)
         self.get_logger().info(
             f'sara_bridge: {p.joint_states_topic} -> /robot/state, /robot/target_pose -> '
             f'{topic} at {p.control_rate:g} Hz; box {list(self.safety_params.box_min)} .. '
@@ -289,6 +300,7 @@ class SaraBridge(Node):
     def _on_control(self):
         now = time.monotonic()
         with self.lock:
+            self.ticks += 1
             stale = self._stale(now)
             if stale != self._last_stale and self.filter.has_anchor:
                 self._last_stale = stale
@@ -298,8 +310,8 @@ class SaraBridge(Node):
                     self.get_logger().info('joint states are back')
             if stale:
                 self.filter.hold()
-            if self.mode == 'homing':
-                self.filter.last_target_time = now  # the bridge's own goal: keep it alive
+            if self._job is not None:
+                self._advance_reset(now)
             command = self.filter.tick(now)
             if command.mode != self._last_mode:
                 self._last_mode = command.mode
@@ -332,7 +344,8 @@ class SaraBridge(Node):
     def _on_estop(self, request, response):
         with self.lock:
             self.filter.estop('service call')
-            self.confirmed.set()  # wakes a waiting reset, which then sees the e-stop
+            if self._job is not None:
+                self._finish_reset(False, 'e-stop latched during the reset')
         self.get_logger().error('E-STOP latched: holding the pose until ~/reset_estop')
         self._publish_diagnostics()
         response.success = True
@@ -353,83 +366,99 @@ class SaraBridge(Node):
 
     def _on_confirm(self, request, response):
         with self.lock:
-            waiting = self.mode == 'confirming'
+            waiting = self._job is not None and self.mode == 'confirming'
             if waiting:
-                self.confirmed.set()
+                self._finish_reset(True, '')
         response.success = waiting
         response.message = ('scene reset confirmed' if waiting else
                             f'no reset is waiting for confirmation (bridge is {self.mode})')
         return response
 
-    def _fail_reset(self, response, message: str):
+    def _on_reset(self, request, response):
+        """Move home slowly, wait for the confirmation, answer.
+
+        Runs on the reset node's own thread and only waits there: the control period, the
+        e-stop and the confirmation are served meanwhile by the main executor.
+        """
+        p = self.params
         with self.lock:
-            self.mode = 'running' if self.filter.has_anchor else 'starting'
-            self.filter.set_motion_limits()
-            self.filter.hold()
-        self.get_logger().error(f'/robot/reset failed: {message}')
-        response.success = False
-        response.message = message
+            failure = None
+            if self.filter.estop_latched:
+                failure = 'e-stop latched: call ~/reset_estop first'
+            elif self.home is None or not self.filter.has_anchor:
+                failure = 'no usable joint state yet'
+            elif self._job is not None:
+                failure = f'a reset (episode {self._job.episode}) is already in progress'
+            if failure is None:
+                now = time.monotonic()
+                self._job = _ResetJob(request.episode, request.seed, now + p.home_timeout)
+                self.mode = 'homing'
+                self.filter.set_motion_limits(p.home_speed * self.period,
+                                              p.home_angular_speed * self.period)
+                self.filter.set_goal(self.home, now)
+                job = self._job
+        if failure is not None:
+            self.get_logger().error(f'/robot/reset of episode {request.episode} refused: '
+                                    f'{failure}')
+            response.success, response.message = False, failure
+            return response
+        self.get_logger().info(f'episode {request.episode}: moving home slowly')
         self._publish_diagnostics()
+        while not job.done.wait(0.05):
+            if not self.context.ok():
+                response.success, response.message = False, 'shutting down'
+                return response
+        with self.lock:
+            success, message, state = job.result
+        response.success, response.message = success, message
+        if state is not None:
+            response.initial_state = state
         return response
 
-    def _on_reset(self, request, response):
-        p = self.params
-        log = self.get_logger()
-        with self.lock:
-            if self.filter.estop_latched:
-                return self._fail_reset(response, 'e-stop latched: call ~/reset_estop first')
-            if self.home is None or not self.filter.has_anchor:
-                return self._fail_reset(response, 'no usable joint state yet')
-            self.mode = 'homing'
-            self.confirmed.clear()
-            self.filter.set_motion_limits(p.home_speed * self.period,
-                                          p.home_angular_speed * self.period)
-            self.filter.set_goal(self.home, time.monotonic())
-        log.info(f'episode {request.episode}: moving home slowly')
-        self._publish_diagnostics()
-        deadline = time.monotonic() + p.home_timeout
-        while True:
-            with self.lock:
-                if self.filter.estop_latched:
-                    return self._fail_reset(response, 'e-stop during the move home')
-                arrived = self.filter.at_goal() and self.measured is not None and \
-                    self._near_home(self.measured)
-            if arrived:
-                break
-            if time.monotonic() > deadline or not self.context.ok():
-                return self._fail_reset(response, f'home not reached within {p.home_timeout:g} s')
-            time.sleep(self.period)
-        with self.lock:
-            self.filter.set_motion_limits()
-            self.filter.hold()
-            self.mode = 'confirming' if p.confirm_reset else 'running'
-        if p.confirm_reset:
-            log.warning(f'episode {request.episode}: robot at home. Put the scene back, then '
-                        'confirm (operator key r, or call /robot/confirm_scene_reset)')
-            self._publish_diagnostics()
-            start = time.monotonic()
-            while not self.confirmed.wait(0.1):
-                if not self.context.ok():
-                    return self._fail_reset(response, 'shutting down')
-                if p.confirm_timeout and time.monotonic() - start > p.confirm_timeout:
-                    return self._fail_reset(response, f'scene reset not confirmed within '
-                                                      f'{p.confirm_timeout:g} s')
-            with self.lock:
-                if self.filter.estop_latched:
-                    return self._fail_reset(response, 'e-stop while waiting for confirmation')
-        with self.lock:
-            self.mode = 'running'
-            self.episode = request.episode
+    def _advance_reset(self, now: float) -> None:
+        """Called every control period while a reset runs."""
+        job, p = self._job, self.params
+        if self.mode == 'homing':
+            self.filter.last_target_time = now  # the bridge's own goal: keep it alive
+            if self.filter.at_goal() and self.measured is not None and \
+                    self._near_home(self.measured):
+                self.filter.set_motion_limits()
+                self.filter.hold()
+                if not p.confirm_reset:
+                    return self._finish_reset(True, '')
+                self.mode = 'confirming'
+                job.confirm_since = now
+                self.get_logger().warning(
+                    f'episode {job.episode}: robot at home. Put the scene back, then confirm '
+                    '(operator key r, or call /robot/confirm_scene_reset)')
+                self._publish_diagnostics()
+            elif now > job.deadline:
+                self._finish_reset(False, f'home not reached within {p.home_timeout:g} s')
+        elif self.mode == 'confirming' and p.confirm_timeout and \
+                now - job.confirm_since > p.confirm_timeout:
+            self._finish_reset(False, f'scene reset not confirmed within '
+                                      f'{p.confirm_timeout:g} s')
+
+    def _finish_reset(self, success: bool, message: str) -> None:
+        job, self._job = self._job, None
+        self.filter.set_motion_limits()
+        self.filter.hold()
+        state = None
+        if success:
+            self.episode = job.episode
             self.step = 0
             self.target_stamp = TimeMsg()
-            response.initial_state = self._robot_state()
-        note = '' if request.seed < 0 else f' (seed {request.seed} ignored: the real scene ' \
-                                            'is set up by hand)'
-        response.success = True
-        response.message = f'episode {request.episode}: robot at home, scene confirmed{note}'
-        log.info(response.message)
+            note = '' if job.seed < 0 else f' (seed {job.seed} ignored: the real scene is ' \
+                                           'set up by hand)'
+            message = f'episode {job.episode}: robot at home, scene confirmed{note}'
+            state = self._robot_state() if self.measured is not None else None
+            self.get_logger().info(message)
+        else:
+            self.get_logger().error(f'/robot/reset of episode {job.episode} failed: {message}')
+        self.mode = 'running'
+        job.result = (success, message, state)
+        job.done.set()
         self._publish_diagnostics()
-        return response
 
     def _near_home(self, pose) -> bool:
         dt, dr = pose_distance(pose, self.home)
@@ -443,6 +472,10 @@ class SaraBridge(Node):
             status.hardware_id = self.kin_params.robot_model
             now = time.monotonic()
             stale = self._stale(now)
+            mark_time, mark_ticks = self._rate_mark
+            if now - mark_time >= 0.5:
+                self.measured_rate = (self.ticks - mark_ticks) / (now - mark_time)
+                self._rate_mark = (now, self.ticks)
             if self.filter.estop_latched:
                 status.level = DiagnosticStatus.ERROR
                 status.message = f'E-STOP latched ({self.filter.estop_reason})'
@@ -466,6 +499,7 @@ class SaraBridge(Node):
                 status.message = f'running ({self._last_mode or "idle"})'
             values = {'mode': self.mode, 'command': self._last_mode or '',
                       'episode': self.episode, 'step': self.step,
+                      'control_rate_measured': f'{self.measured_rate:.1f}',
                       'estop_latched': self.filter.estop_latched,
                       'kinematics_errors': self.kinematics_errors,
                       'targets_dropped_during_reset': self.targets_dropped_reset,
@@ -496,7 +530,10 @@ def main(argv=None):
     node = None
     try:
         node = SaraBridge()
-        executor = MultiThreadedExecutor(num_threads=4)
+        reset_executor = SingleThreadedExecutor()
+        reset_executor.add_node(node.reset_node)
+        threading.Thread(target=reset_executor.spin, daemon=True).start()
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -506,6 +543,7 @@ def main(argv=None):
         return 2
     finally:
         if node is not None:
+            node.reset_node.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -1,0 +1,184 @@
+"""The operator node driven through a pseudo-terminal, judging for the learner's GraphBackend.
+
+The test process holds the learner side (sct_learner.graph_backend.GraphBackend with
+feedback='operator') and a stand-in for sct_engine that ends every episode after one step; the
+operator runs as its own process on a pty, and keys are typed into it as a person would.
+"""
+import os
+import pty
+import re
+import signal
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rlsct_testing import executable, wait_for
+from sct_msgs.msg import EpisodeOutcome, SctAction, SctStatus
+from sct_msgs.srv import ResetEpisode
+
+from sct_learner.graph_backend import GraphBackend
+
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                 history=HistoryPolicy.KEEP_LAST)
+ANSI = re.compile(r'\x1b\[[0-9;?]*[A-Za-z]')
+
+
+class Terminal:
+    """A process on a pseudo-terminal: type keys, read what it draws (escape codes removed)."""
+
+    def __init__(self, argv):
+        master, slave = os.openpty()
+        self.master = master
+        self.proc = subprocess.Popen(argv, stdin=slave, stdout=slave, stderr=slave,
+                                     start_new_session=True, env=dict(os.environ))
+        os.close(slave)
+        self.lock = threading.Lock()
+        self.raw = ''
+        self.thread = threading.Thread(target=self._pump, daemon=True)
+        self.thread.start()
+
+    def _pump(self):
+        while True:
+            try:
+                data = os.read(self.master, 4096)
+            except OSError:
+                return
+            if not data:
+                return
+            with self.lock:
+                self.raw += data.decode(errors='replace')
+
+    def text(self, since=0):
+        with self.lock:
+            return ANSI.sub('', self.raw[since:])
+
+    def mark(self):
+        with self.lock:
+            return len(self.raw)
+
+    def wait_for(self, text, timeout=20.0, since=0):
+        wait_for(lambda: text in self.text(since), timeout, what=f'{text!r} on the operator '
+                 f'screen; it shows:\n{self.text(since)[-1500:]}')
+
+    def type(self, keys):
+        os.write(self.master, keys.encode())
+
+    def stop(self):
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        os.close(self.master)
+        return self.proc.returncode
+
+
+class EngineStandIn:
+    """Answers /sct/reset_episode and ends every episode with the status of its first step."""
+
+    def __init__(self):
+        self.node = rclpy.create_node('engine_stand_in')
+        self.status_pub = self.node.create_publisher(SctStatus, '/sct/status', QOS)
+        self.node.create_subscription(SctAction, '/sct/action', self._on_action, QOS)
+        self.node.create_service(ResetEpisode, '/sct/reset_episode', self._on_reset)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on_reset(self, request, response):
+        response.success = True
+        response.initial_status.episode = request.episode
+        response.initial_status.state = 'Translational'
+        response.initial_status.observation = [0.0] * 6
+        return response
+
+    def _on_action(self, msg):
+        status = SctStatus(episode=msg.episode, step=msg.step, state='Pour',
+                           previous_state='Tilt', transition_distance=0.2, reward=1.5,
+                           observation=[0.1] * 6, truncated=True,
+                           outcome=EpisodeOutcome.OUTCOME_TIMEOUT)
+        self.status_pub.publish(status)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def desk():
+    rclpy.init()
+    engine = EngineStandIn()
+    learner = rclpy.create_node('learner_side')
+    terminal = Terminal([str(executable('sct_learner', 'operator')), '--ros-args',
+                         '-p', 'grace_period:=0.8', '-p', 'remind_every:=1.0'])
+    yield terminal, learner
+    code = terminal.stop()
+    print(f'--- operator screen (exit {code}) ---\n{terminal.text()[-3000:]}')
+    engine.close()
+    learner.destroy_node()
+    rclpy.shutdown()
+
+
+def test_judgment_typed_on_the_terminal_reaches_the_learner(desk):
+    terminal, learner = desk
+    terminal.wait_for('no episode yet')
+    mark = terminal.mark()
+    terminal.type('s')  # nothing has ended: refused, nothing published
+    terminal.wait_for('refused: no episode is waiting', since=mark)
+
+    backend = GraphBackend(learner, 3, step_timeout=10.0, reset_timeout=10.0,
+                           feedback='operator', remind_every=1.0)
+    wait_for(lambda: learner.count_publishers('/sct/episode_outcome') > 0, 10,
+             what='the operator publisher')
+    backend.reset(4, None)
+    result = {}
+    stepper = threading.Thread(
+        target=lambda: result.update(t=backend.step(4, 0, np.zeros(3))), daemon=True)
+    stepper.start()
+    terminal.wait_for('EPISODE 4 ENDED after 1 steps')
+
+    # A judgment of another episode is refused by the learner, which keeps waiting.
+    wrong = learner.create_publisher(EpisodeOutcome, '/sct/episode_outcome', QOS)
+    wrong.publish(EpisodeOutcome(episode=3, outcome=EpisodeOutcome.OUTCOME_SUCCESS,
+                                 source='operator'))
+    wait_for(lambda: backend.refused_outcomes == 1, 5, what='the wrong episode refused')
+    assert stepper.is_alive()
+
+    mark = terminal.mark()
+    terminal.type('p')
+    terminal.wait_for('episode 4: spill', since=mark)
+    terminal.type('u')
+    terminal.wait_for('undone: episode 4 waits for a judgment again', since=mark)
+    time.sleep(1.2)  # past the grace period: the undone spill was never published
+    assert stepper.is_alive()
+    terminal.type('s')
+    stepper.join(10)
+    assert not stepper.is_alive(), 'the learner did not get the judgment'
+    assert result['t'].outcome == 'success'
+    assert result['t'].truncated
+    terminal.wait_for('published: episode 4 = success', since=mark)
+    terminal.wait_for('outcomes on the topic: 3=success (operator), 4=success (operator)',
+                      since=mark)
+
+    mark = terminal.mark()
+    terminal.type('u')
+    terminal.wait_for('too late to undo', since=mark)
+    terminal.type('r')  # no bridge in this test: the operator says so
+    terminal.wait_for('is not served', since=mark)
+    terminal.type('q')
+    terminal.proc.wait(10)
+    assert terminal.proc.returncode == 0
+
+
+def test_help_exits_without_a_graph():
+    out = subprocess.run([str(executable('sct_learner', 'operator')), '--help'],
+                         capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0 and 'grace_period' in out.stdout
