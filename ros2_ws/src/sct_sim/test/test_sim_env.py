@@ -1,0 +1,142 @@
+"""PouringEnv (Gymnasium, in process) and scripted trajectories through the SCT engine."""
+import warnings
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from stable_baselines3.common.env_checker import check_env
+
+from sct_sim.env import PouringEnv
+from sct_sim.pouring import SimParams
+
+
+@pytest.mark.parametrize('condition, n_inputs, template', [
+    ('sct-shaped', 3, 'pouring'), ('sct-sparse', 3, 'pouring'),
+    ('shaped', 6, 'none'), ('sparse', 6, 'none')])
+def test_passes_the_stable_baselines3_env_checker(condition, n_inputs, template):
+    env = PouringEnv(condition, seed=0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('always')
+        check_env(env, warn=True)
+    assert [str(w.message) for w in caught] == []
+    assert env.action_space.shape == (n_inputs,)
+    assert env.template.name == template
+    obs, info = env.reset(seed=1)
+    assert obs.shape == (6,) and obs.dtype == np.float32
+    assert info['state'] == env.template.initial_state
+
+
+def test_observation_is_the_thermos_tip_in_the_mug_tip_frame():
+    env = PouringEnv('sct-shaped')
+    obs, _ = env.reset(seed=4)
+    tool, mug = env.sim.observation().tool_pose, env.sim.observation().scene['mug_tip']
+    rel = mug.actInv(tool)
+    assert obs[:3] == pytest.approx(rel.translation, abs=1e-6)
+    assert obs[3:] == pytest.approx(pin.log3(rel.rotation), abs=1e-6)
+
+
+def test_same_seed_and_actions_give_identical_transitions():
+    actions = np.random.default_rng(7).uniform(-1, 1, size=(25, 3))
+    runs = []
+    for _ in range(2):
+        env = PouringEnv('sct-shaped')
+        trace = [env.reset(seed=21)[0]]
+        for a in actions:
+            obs, reward, terminated, truncated, _ = env.step(a)
+            trace.append((obs, reward, terminated, truncated))
+            if terminated or truncated:
+                break
+        runs.append(trace)
+    assert np.array_equal(runs[0][0], runs[1][0])
+    for (o1, r1, te1, tr1), (o2, r2, te2, tr2) in zip(runs[0][1:], runs[1][1:]):
+        assert np.array_equal(o1, o2) and r1 == r2 and (te1, tr1) == (te2, tr2)
+
+
+def test_the_step_limit_truncates_without_terminating():
+    env = PouringEnv('sct-sparse', sim_params=SimParams(max_steps=4))
+    env.reset(seed=2)
+    flags = [env.step(np.zeros(3))[2:4] for _ in range(4)]
+    assert flags[:3] == [(False, False)] * 3
+    assert flags[3] == (False, True)
+
+
+def sct_pour(env, seed, goal=(0.0, 0.03, 0.075), tilt_gain=0.5):
+    """A scripted policy through the SCT: head for a point above the near side of the mug
+    (the template's pour point), then lower and tilt slowly towards the mug."""
+    obs, info = env.reset(seed=seed)
+    states = {info['state']}
+    for _ in range(150):
+        sim_obs = env.sim.observation()
+        p = sim_obs.tool_pose.translation
+        mug = sim_obs.scene['mug_tip'].translation
+        if info['state'] != 'pour':
+            a = (mug + np.array(goal) - p) / 0.025
+            a /= max(np.linalg.norm(a), 1.0)
+        else:
+            h = (mug - p)[:2] / np.linalg.norm((mug - p)[:2])
+            a = np.array([tilt_gain * h[0], tilt_gain * h[1], -1.0])
+        obs, reward, terminated, truncated, info = env.step(a)
+        states.add(info['state'])
+        if terminated or truncated:
+            return info, reward, terminated, truncated, states
+    raise AssertionError('the scripted pour did not end the episode')
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_a_careful_approach_and_pour_through_the_sct_succeeds(seed):
+    env = PouringEnv('sct-shaped')
+    info, reward, terminated, truncated, states = sct_pour(env, seed)
+    assert info['outcome'] == 'success', info['detail']
+    assert terminated and not truncated
+    assert states == {'translational', 'tilt', 'pour'}
+    assert info['reward_terms']['terminal'] == 20.0          # Eq. 11: +20 on success
+
+
+def tilt_early(env, seed, steps=25):
+    """Turn the thermos towards -y where it starts, far from the mug (6-D twist for the
+    template 'none'; the same intent as translation actions for the SCT, which keeps upright)."""
+    env.reset(seed=seed)
+    info = {}
+    for _ in range(steps):
+        a = np.zeros(env.action_space.shape)
+        if a.size == 6:
+            a[3] = 1.0                      # rotate about world x: opening towards -y
+        else:
+            a[:] = (0.0, -0.2, 0.0)         # the SCT maps inputs to translation only here
+        _, _, terminated, truncated, info = env.step(a)
+        if terminated or truncated:
+            break
+    return info
+
+
+def test_tilting_early_spills_without_the_sct_and_cannot_with_it():
+    info = tilt_early(PouringEnv('shaped'), seed=5)
+    assert info['outcome'] == 'spill', info['detail']
+    info = tilt_early(PouringEnv('sct-shaped'), seed=5)
+    assert info['outcome'] == 'none' and info['ball_places'] == ('thermos', 'thermos')
+
+
+def drive_down(env, seed, steps=20):
+    env.reset(seed=seed)
+    acted = set()
+    info = {}
+    for _ in range(steps):
+        a = np.zeros(env.action_space.shape)
+        a[2] = -1.0
+        _, _, terminated, truncated, info = env.step(a)
+        acted.update(info['constraints_acted'])
+        if terminated or truncated:
+            break
+    return info, acted
+
+
+def test_driving_into_the_table_collides_without_the_sct_and_is_prevented_with_it():
+    info, _ = drive_down(PouringEnv('shaped'), seed=6)
+    assert info['outcome'] == 'collision' and 'table' in info['detail']
+    env = PouringEnv('sct-shaped')
+    info, acted = drive_down(env, seed=6)
+    assert info['outcome'] == 'none', info['detail']
+    assert 'above_table' in acted
+    # The thermos came down to the table and stopped above it.
+    bottom = env.sim.observation().tool_pose.translation[2] - 0.15
+    assert 0.0 < bottom < 0.05
