@@ -23,6 +23,8 @@ from sct_msgs.srv import ResetEpisode
 
 from sct_learner.graph_backend import GraphBackend
 
+pytestmark = pytest.mark.ros
+
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
 ANSI = re.compile(r'\x1b\[[0-9;?]*[A-Za-z]')

@@ -22,6 +22,8 @@ from std_srvs.srv import Trigger
 
 from sct_core.ros_conversions import pose_to_se3, se3_to_pose
 
+pytestmark = pytest.mark.ros
+
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
 OUT = '/cartesian_motion_controller/target_frame'
