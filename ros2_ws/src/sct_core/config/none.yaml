@@ -1,0 +1,29 @@
+# "No SCT" template for the paper's RL-Shaped and RL-Sparse baselines: the 6-D action is an
+# end-effector velocity for one step, with no active constraint.
+name: none
+description: >-
+  a1..a3 -> linear velocity of the tool origin (world axes), a4..a6 -> angular velocity
+  (rotation vector, world axes, about the tool origin); one state, no constraint.
+inputs: 6
+tool:
+  up_axis: +z
+target_frame: mug_tip
+
+parameters:
+  linear_step: 0.025      # m per step at |a_i| = 1 (same speed as the pouring template)
+  angular_step_deg: 6.0   # deg per step at |a_i| = 1
+
+initial_state: free
+
+states:
+  free:
+    input_mapping:
+      - type: twist
+        inputs: [0, 1, 2, 3, 4, 5]
+        linear_gain: $linear_step
+        angular_gain_deg: $angular_step_deg
+    constraints: []
+    # Not used by the FSM (no transition); reported in the status for analysis and used by
+    # the sct_* rewards if they are run with this template.
+    distance: {type: frame_distance, name: tip_distance, target: mug_tip}
+    transitions: []
