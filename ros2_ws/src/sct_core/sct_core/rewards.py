@@ -1,0 +1,329 @@
+"""Reward functions of the four experimental conditions (paper Section IV-B and VI-B).
+
+=============  ==============================================================================
+condition      reward of one step (terms, summed)
+=============  ==============================================================================
+sct-shaped     ``k (d_{t-1} - d_t) - a^T R a`` + terminal (Eq. 5; Eq. 10-11 with k = 20, R = I,
+               terminal +20 success, -20 collision)
+sct-sparse     ``- a^T R a`` + terminal (Eq. 10-11 without the shaping term)
+shaped         Eq. 6-9: ``15 (j_{t-1} - j_t)`` (+0.2 when j_t <= 0.04 m) + r_tilt / 4 with
+               Euler-angle changes of the thermos tip in the mug tip frame; terminal +200
+sparse         terminal only (+20 success, -20 collision: the paper says RL-Sparse uses the
+               same function as RL-SCT-Sparse; the action cost is left out as DESIGN.md asks)
+=============  ==============================================================================
+
+The distance term at a state change
+-----------------------------------
+``d`` is the transition distance of the SCT state, and the distance function changes meaning
+when the FSM changes state (Tilt measures metres to the mug, Pour radians of tilt).  With the
+default ``on_state_change='remeasure'`` the term of a step is computed with the function of
+the state the step *ended* in, applied to both poses::
+
+    term_t = k * (f_{q_t}(s_{t-1}) - f_{q_t}(s_t))
+
+so a state change never produces a jump between two unrelated functions (e.g. 0.05 m minus
+2.36 rad), and within a state the terms telescope as usual.  With ``on_state_change='zero'``
+the term is 0 on the step where the state changes.  A state without a distance gives 0.
+
+All rewards are pure functions of their inputs; the classes only hold parameters.
+"""
+import dataclasses
+import enum
+import math
+
+from .geometry import distance3, parse_axis, rpy_in_frame, wrap_angle
+
+CONDITIONS = ('sct-shaped', 'sct-sparse', 'shaped', 'sparse')
+
+
+def normalize_condition(condition):
+    """The canonical condition name ('sct_shaped' is accepted for 'sct-shaped')."""
+    name = str(condition).strip().lower().replace('_', '-')
+    if name not in CONDITIONS:
+        raise ValueError(f'condition must be one of {", ".join(CONDITIONS)}, got {condition!r}')
+    return name
+
+
+class Outcome(enum.IntEnum):
+    """How an episode ended; the values equal sct_msgs/EpisodeOutcome.OUTCOME_*."""
+
+    NONE = 0
+    SUCCESS = 1
+    SPILL = 2
+    COLLISION = 3
+    TIMEOUT = 4
+    FAILURE = 5
+    ABORTED = 6
+
+
+#: Outcomes that end an episode by a terminal event (Gymnasium `terminated`).
+TERMINAL = frozenset({Outcome.SUCCESS, Outcome.SPILL, Outcome.COLLISION, Outcome.FAILURE,
+                      Outcome.ABORTED})
+#: Outcomes that cut an episode short without a terminal event (Gymnasium `truncated`).
+TRUNCATING = frozenset({Outcome.TIMEOUT})
+
+
+@dataclasses.dataclass(frozen=True)
+class Events:
+    """Event flags measured by the robot (RobotState) after a step."""
+
+    success: bool = False
+    """Both balls are in the mug."""
+    collision: bool = False
+    """The arm or the thermos touched the table or the mug."""
+    spill: bool = False
+    """A ball left the thermos and did not land in the mug."""
+    timeout: bool = False
+    """The robot's step limit was reached."""
+
+    def outcome(self):
+        """One outcome; a collision outranks a spill, which outranks success and timeout."""
+        if self.collision:
+            return Outcome.COLLISION
+        if self.spill:
+            return Outcome.SPILL
+        if self.success:
+            return Outcome.SUCCESS
+        if self.timeout:
+            return Outcome.TIMEOUT
+        return Outcome.NONE
+
+
+NO_EVENTS = Events()
+
+
+# --------------------------------------------------------------------------- pure functions
+
+def action_cost(action, weights=None):
+    """a^T R a for a diagonal R given by `weights` (identity when None)."""
+    if weights is None:
+        return sum(a * a for a in action)
+    if len(weights) != len(action):
+        raise ValueError(f'action_weights has {len(weights)} entries for a {len(action)}-D action')
+    return sum(w * a * a for w, a in zip(weights, action))
+
+
+def sct_progress(d_prev, d_now, k):
+    """k (d_{t-1} - d_t), the shaping term of Eq. 5 / Eq. 10."""
+    return k * (d_prev - d_now)
+
+
+def sct_step_reward(d_prev, d_now, action, k=20.0, weights=None):
+    """Eq. 5: r_t = k (d_{t-1} - d_t) - a^T R a (Eq. 10 with k = 20, R = I)."""
+    return sct_progress(d_prev, d_now, k) - action_cost(action, weights)
+
+
+def shaped_terms(j_prev, j_now, rpy_prev, rpy_now, p=None):
+    """Eq. 6-8 for one step: (r_dist, near bonus, r_tilt / 4 weighted).
+
+    r_dist = 15 (j_{t-1} - j_t) [+ 0.2 if j_t <= 0.04];  r_tilt = -|da_x| - |da_y| - |da_z| far
+    from the mug, 20 da_x - |da_y| - |da_z| near it; r = r_dist + r_tilt / 4.  da are the
+    changes of roll, pitch, yaw (wrapped to (-pi, pi]).  Which Euler angle is the pouring one
+    (x = roll in the paper) and its sign come from ShapedParams.pour_axis.
+    """
+    p = p or ShapedParams()
+    index, sign = parse_axis(p.pour_axis)
+    near = j_now <= p.near_distance
+    dist = p.distance_gain * (j_prev - j_now)
+    bonus = p.near_bonus if near else 0.0
+    deltas = [wrap_angle(b - a) for a, b in zip(rpy_prev, rpy_now)]
+    tilt = 0.0
+    for i, d in enumerate(deltas):
+        if near and i == index:
+            tilt += p.tilt_gain * sign * d
+        else:
+            tilt -= abs(d)
+    return dist, bonus, p.tilt_weight * tilt
+
+
+# --------------------------------------------------------------------------- parameters
+
+@dataclasses.dataclass
+class TerminalParams:
+    success: float = 20.0
+    """Terminal reward on success (Eq. 11)."""
+    collision: float = -20.0
+    """Terminal reward on a collision (Eq. 11)."""
+    spill: float = 0.0
+    """Terminal reward on a spill (the paper gives none)."""
+    timeout: float = 0.0
+    """Terminal reward when the step limit ends the episode."""
+    failure: float = 0.0
+    """Terminal reward for an operator-judged failure or an aborted episode."""
+
+    def value(self, outcome):
+        if outcome == Outcome.NONE:
+            return 0.0
+        if outcome == Outcome.SUCCESS:
+            return self.success
+        if outcome == Outcome.COLLISION:
+            return self.collision
+        if outcome == Outcome.SPILL:
+            return self.spill
+        if outcome == Outcome.TIMEOUT:
+            return self.timeout
+        return self.failure
+
+
+@dataclasses.dataclass
+class SctParams(TerminalParams):
+    k: float = 20.0
+    """Gain k of the progress term k (d_{t-1} - d_t) (Eq. 5; 20 in Eq. 10)."""
+    action_weights: tuple = ()
+    """Diagonal of R in the action cost a^T R a; empty means the identity (Eq. 10)."""
+    shaping: bool = True
+    """Include the progress term (sct-shaped); False gives sct-sparse."""
+    on_state_change: str = 'remeasure'
+    """Distance term on a state change: 'remeasure' (both distances with the new state's
+    function) or 'zero'."""
+
+
+@dataclasses.dataclass
+class ShapedParams(TerminalParams):
+    success: float = 200.0
+    """Terminal reward on success (Eq. 9)."""
+    collision: float = 0.0
+    """Terminal reward on a collision (Eq. 9 gives 0 for every other ending)."""
+    distance_gain: float = 15.0
+    """Gain of 15 (j_{t-1} - j_t) in Eq. 7."""
+    near_distance: float = 0.04
+    """Tip-to-tip distance (m) under which the pouring branch of Eq. 7-8 applies."""
+    near_bonus: float = 0.2
+    """Constant added in the pouring branch of Eq. 7."""
+    tilt_gain: float = 20.0
+    """Gain of the pouring angle change in Eq. 8."""
+    tilt_weight: float = 0.25
+    """Weight of r_tilt in Eq. 6 (1/4)."""
+    pour_axis: str = '+x'
+    """Euler angle (x roll, y pitch, z yaw of the tool in the target frame) whose increase
+    is rewarded while near, with its sign."""
+
+
+@dataclasses.dataclass
+class SparseParams(TerminalParams):
+    pass
+
+
+# --------------------------------------------------------------------------- reward objects
+
+class Reward:
+    """Base: `names` of the terms; `terms(...)` returns their values for one step."""
+
+    condition = ''
+    names = ()
+    uses_distance = False
+
+    def __init__(self, params, target_frame='mug_tip'):
+        self.params = params
+        self.target_frame = target_frame
+
+    def terms(self, action, d_prev, d_now, state_changed, outcome, prev_pose, pose, scene):
+        raise NotImplementedError
+
+    def describe(self):
+        return f'{self.condition}: {dataclasses.asdict(self.params)}'
+
+
+class SctReward(Reward):
+    """sct-shaped / sct-sparse: Eq. 5 (10) and Eq. 11."""
+
+    uses_distance = True
+
+    def __init__(self, params, target_frame='mug_tip'):
+        super().__init__(params, target_frame)
+        if params.on_state_change not in ('remeasure', 'zero'):
+            raise ValueError("on_state_change must be 'remeasure' or 'zero', "
+                             f'got {params.on_state_change!r}')
+        self.condition = 'sct-shaped' if params.shaping else 'sct-sparse'
+        self.names = (('distance', 'action_cost', 'terminal') if params.shaping
+                      else ('action_cost', 'terminal'))
+        self._weights = tuple(params.action_weights) or None
+
+    def progress(self, d_prev, d_now, state_changed):
+        p = self.params
+        if d_prev is None or d_now is None:
+            return 0.0
+        if state_changed and p.on_state_change == 'zero':
+            return 0.0
+        return sct_progress(d_prev, d_now, p.k)
+
+    def terms(self, action, d_prev, d_now, state_changed, outcome, prev_pose, pose, scene):
+        cost = -action_cost(action, self._weights)
+        terminal = self.params.value(outcome)
+        if self.params.shaping:
+            return (self.progress(d_prev, d_now, state_changed), cost, terminal)
+        return (cost, terminal)
+
+
+class ShapedReward(Reward):
+    """shaped (RL-Shaped, no SCT): Eq. 6-9 from the tip-to-tip distance j and Euler angles."""
+
+    condition = 'shaped'
+    names = ('distance', 'near_bonus', 'tilt', 'terminal')
+
+    def __init__(self, params, target_frame='mug_tip'):
+        super().__init__(params, target_frame)
+        parse_axis(params.pour_axis)
+
+    def terms(self, action, d_prev, d_now, state_changed, outcome, prev_pose, pose, scene):
+        frame = scene.pose(self.target_frame)
+        c = scene.position(self.target_frame)
+        j_prev = distance3(prev_pose.translation.tolist(), c)
+        j_now = distance3(pose.translation.tolist(), c)
+        dist, bonus, tilt = shaped_terms(j_prev, j_now, rpy_in_frame(frame, prev_pose),
+                                         rpy_in_frame(frame, pose), self.params)
+        return (dist, bonus, tilt, self.params.value(outcome))
+
+
+class SparseReward(Reward):
+    """sparse (RL-Sparse, no SCT): the terminal reward only."""
+
+    condition = 'sparse'
+    names = ('terminal',)
+
+    def terms(self, action, d_prev, d_now, state_changed, outcome, prev_pose, pose, scene):
+        return (self.params.value(outcome),)
+
+
+def _apply(params, overrides, condition):
+    fields = {f.name: f for f in dataclasses.fields(params)}
+    for key, value in (overrides or {}).items():
+        if key not in fields or key == 'shaping':
+            allowed = sorted(k for k in fields if k != 'shaping')
+            raise ValueError(f'reward parameter {key!r} is not one of {condition}\'s {allowed}')
+        default = getattr(params, key)
+        try:
+            if isinstance(default, bool):
+                if not isinstance(value, bool):
+                    raise TypeError
+                v = value
+            elif isinstance(default, float):
+                v = float(value)
+                if not math.isfinite(v):
+                    raise TypeError
+            elif isinstance(default, tuple):
+                v = tuple(float(x) for x in value)
+                if not all(math.isfinite(x) and x >= 0.0 for x in v):
+                    raise TypeError
+            else:
+                if not isinstance(value, str):
+                    raise TypeError
+                v = value
+        except (TypeError, ValueError):
+            raise ValueError(f'reward parameter {key!r}: expected a value like {default!r}, '
+                             f'got {value!r}') from None
+        setattr(params, key, v)
+    return params
+
+
+def make_reward(condition, overrides=None, target_frame='mug_tip'):
+    """The reward of a condition ('sct-shaped', 'sct-sparse', 'shaped', 'sparse') with its
+    paper defaults, changed by `overrides` (a dict of parameter names to values)."""
+    condition = normalize_condition(condition)
+    if condition == 'sct-shaped':
+        return SctReward(_apply(SctParams(), overrides, condition), target_frame)
+    if condition == 'sct-sparse':
+        return SctReward(_apply(SctParams(shaping=False), overrides, condition), target_frame)
+    if condition == 'shaped':
+        return ShapedReward(_apply(ShapedParams(), overrides, condition), target_frame)
+    return SparseReward(_apply(SparseParams(), overrides, condition), target_frame)

@@ -1,0 +1,187 @@
+"""Each reward equation against values computed by hand from the paper's formulas."""
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from sct_core import SctEngine, Events, Outcome, Scene, load_template, make_reward, pose
+from sct_core.rewards import (ShapedParams, action_cost, sct_step_reward, shaped_terms)
+
+DEG = math.pi / 180.0
+POURING = load_template('pouring')
+
+
+# ------------------------------------------------------------------ Eq. 5 and Eq. 10-11
+
+def test_eq10_by_hand():
+    # 20 (0.30 - 0.28) - (0.25 + 0.25 + 0.04) = 0.4 - 0.54
+    assert sct_step_reward(0.30, 0.28, (0.5, -0.5, 0.2)) == pytest.approx(-0.14)
+
+
+def test_eq5_with_k_and_diagonal_r():
+    # 10 * 0.02 - (2 * 0.25 + 1 * 0.25 + 0.5 * 0.04) = 0.2 - 0.77
+    assert sct_step_reward(0.30, 0.28, (0.5, -0.5, 0.2), k=10.0,
+                           weights=(2.0, 1.0, 0.5)) == pytest.approx(-0.57)
+    assert action_cost((1.0, 2.0), (0.5, 0.25)) == pytest.approx(1.5)
+    with pytest.raises(ValueError):
+        action_cost((1.0, 2.0), (1.0,))
+
+
+def terms(reward, *, d_prev=0.3, d_now=0.28, a=(0.5, -0.5, 0.2), changed=False,
+          outcome=Outcome.NONE):
+    values = reward.terms(a, d_prev, d_now, changed, outcome, None, None, None)
+    return dict(zip(reward.names, values))
+
+
+def test_sct_shaped_terms_and_eq11_terminals():
+    r = make_reward('sct-shaped')
+    t = terms(r)
+    assert t == pytest.approx({'distance': 0.4, 'action_cost': -0.54, 'terminal': 0.0})
+    assert terms(r, outcome=Outcome.SUCCESS)['terminal'] == 20.0
+    assert terms(r, outcome=Outcome.COLLISION)['terminal'] == -20.0
+    assert terms(r, outcome=Outcome.SPILL)['terminal'] == 0.0
+    assert terms(r, outcome=Outcome.TIMEOUT)['terminal'] == 0.0
+
+
+def test_sct_shaped_overrides():
+    r = make_reward('sct-shaped', {'k': 10.0, 'action_weights': [2.0, 1.0, 0.5],
+                                   'spill': -5.0})
+    t = terms(r, outcome=Outcome.SPILL)
+    assert t == pytest.approx({'distance': 0.2, 'action_cost': -0.77, 'terminal': -5.0})
+    with pytest.raises(ValueError, match="'kk' is not one of sct-shaped"):
+        make_reward('sct-shaped', {'kk': 1.0})
+    with pytest.raises(ValueError, match="expected a value like 20.0, got 'x'"):
+        make_reward('sct-shaped', {'k': 'x'})
+    with pytest.raises(ValueError, match='condition must be one of'):
+        make_reward('shaped_sct')
+
+
+def test_sct_sparse_is_eq10_without_the_shaping_term():
+    r = make_reward('sct-sparse')
+    assert r.names == ('action_cost', 'terminal')
+    assert terms(r) == pytest.approx({'action_cost': -0.54, 'terminal': 0.0})
+    assert terms(r, outcome=Outcome.SUCCESS)['terminal'] == 20.0
+    assert terms(r, outcome=Outcome.COLLISION)['terminal'] == -20.0
+
+
+def test_sparse_is_terminal_only():
+    r = make_reward('sparse')
+    assert r.names == ('terminal',)
+    assert terms(r) == {'terminal': 0.0}
+    assert terms(r, outcome=Outcome.SUCCESS) == {'terminal': 20.0}
+    assert terms(r, outcome=Outcome.COLLISION) == {'terminal': -20.0}
+
+
+# ------------------------------------------------------------------ Eq. 6-9
+
+def test_eq6_to_8_far_from_the_mug():
+    # j 0.10 -> 0.08 (> 0.04): r_dist = 15 * 0.02 = 0.3
+    # d(rpy) = (0.05, -0.1, 0.05): r_tilt = -0.2;  r = 0.3 - 0.2 / 4 = 0.25
+    dist, bonus, tilt = shaped_terms(0.10, 0.08, (0.1, 0.2, -0.1), (0.15, 0.1, -0.05))
+    assert (dist, bonus, tilt) == pytest.approx((0.3, 0.0, -0.05))
+    assert dist + bonus + tilt == pytest.approx(0.25)
+
+
+def test_eq6_to_8_near_the_mug():
+    # j 0.05 -> 0.03 (<= 0.04): r_dist = 0.3 + 0.2; r_tilt = 20 * 0.05 - 0.1 - 0.05 = 0.85
+    dist, bonus, tilt = shaped_terms(0.05, 0.03, (0.1, 0.2, -0.1), (0.15, 0.1, -0.05))
+    assert (dist, bonus, tilt) == pytest.approx((0.3, 0.2, 0.2125))
+    # the threshold itself is the pouring branch ("otherwise" of j_t > 0.04)
+    assert shaped_terms(0.05, 0.04, (0, 0, 0), (0, 0, 0))[1] == 0.2
+
+
+def test_euler_angle_changes_wrap():
+    # roll 3.1 -> -3.1 is a change of +0.083 rad, not -6.2
+    _, _, tilt = shaped_terms(0.1, 0.1, (3.1, 0.0, 0.0), (-3.1, 0.0, 0.0))
+    assert tilt == pytest.approx(-(2 * math.pi - 6.2) / 4)
+
+
+def test_pour_axis_parameter():
+    p = ShapedParams(pour_axis='-y')
+    _, _, tilt = shaped_terms(0.03, 0.03, (0.0, 0.0, 0.0), (0.05, -0.1, 0.0), p)
+    assert tilt == pytest.approx((-0.05 + 20 * 0.1) / 4)
+
+
+def test_shaped_reward_from_poses_uses_rpy_in_the_mug_tip_frame():
+    mug = pose((0.6, 0.1, 0.1), rpy=(0.0, 0.0, 0.7))     # the mug frame is yawed
+    sc = Scene({'mug_tip': mug})
+    prev = mug * pose((0.0, 0.0, 0.05), rpy=(0.1, 0.2, -0.1))
+    now = mug * pose((0.0, 0.0, 0.03), rpy=(0.15, 0.1, -0.05))
+    r = make_reward('shaped')
+    t = dict(zip(r.names, r.terms((0.0,) * 6, None, None, False, Outcome.SUCCESS, prev, now, sc)))
+    assert t == pytest.approx({'distance': 0.3, 'near_bonus': 0.2, 'tilt': 0.2125,
+                               'terminal': 200.0})
+    t = dict(zip(r.names, r.terms((0.0,) * 6, None, None, False, Outcome.COLLISION, prev, now,
+                                  sc)))
+    assert t['terminal'] == 0.0
+
+
+# ------------------------------------------------------------------ the distance term at a
+# state change: measured with the function of the state the step ended in
+
+def tilt_pose(xy, z, tilt_deg, mug=(0.6, 0.1, 0.1)):
+    """Tool at (xy, z), tilted by tilt_deg towards the mug."""
+    h = np.array(mug[:2]) - np.array(xy)
+    h = h / np.linalg.norm(h)
+    k = np.array([-h[1], h[0], 0.0])
+    return pose((xy[0], xy[1], z), rotation=pin.exp3(k * tilt_deg * DEG))
+
+
+def test_distance_term_at_tilt_to_pour_is_remeasured_with_the_pour_function():
+    sc = Scene({'mug_tip': pose((0.6, 0.1, 0.1))})
+    e = SctEngine(POURING, 'sct-shaped')
+    prev = tilt_pose((0.6, 0.04), 0.175, 40.0)   # 0.06 from the pour point: Tilt
+    e.reset(prev, sc, state='tilt')
+    e.plan((0.0, 0.0, 0.0), prev, sc)
+    now = tilt_pose((0.6, 0.08), 0.17, 45.0)     # 0.021 from the pour point: Pour
+    r = e.evaluate(now, sc)
+    assert (r.previous_state, r.state, r.transitioned) == ('tilt', 'pour', True)
+    # d_{t-1} and d_t both as remaining tilt: (135 - 40) - (135 - 45) = 5 deg
+    assert r.reward_terms['distance'] == pytest.approx(20 * 5 * DEG)
+    assert r.transition_distance == pytest.approx(90 * DEG)
+    # (mixing the functions would have given 20 * (0.064 - 1.571) = -30)
+
+
+def test_distance_term_at_a_state_change_can_be_zeroed():
+    sc = Scene({'mug_tip': pose((0.6, 0.1, 0.1))})
+    e = SctEngine(POURING, make_reward('sct-shaped', {'on_state_change': 'zero'}))
+    prev = tilt_pose((0.6, 0.04), 0.175, 40.0)
+    e.reset(prev, sc, state='tilt')
+    e.plan((0.0, 0.0, 0.0), prev, sc)
+    now = tilt_pose((0.6, 0.08), 0.17, 45.0)
+    r = e.evaluate(now, sc)
+    assert r.state == 'pour' and r.reward_terms['distance'] == 0.0
+    # the next step, within Pour, is a normal progress term (from the measured pose)
+    e.plan((0.0, 0.0, 0.0), now, sc)
+    r = e.evaluate(tilt_pose((0.6, 0.08), 0.17, 50.0), sc)
+    assert r.reward_terms['distance'] == pytest.approx(20 * 5 * DEG)
+
+
+def test_distance_term_at_translational_to_tilt_and_back():
+    sc = Scene({'mug_tip': pose((0.6, 0.1, 0.1))})
+    e = SctEngine(POURING, 'sct-shaped')
+    a = pose((0.6, -0.11, 0.1))                  # d = 0.21
+    e.reset(a, sc)
+    e.plan((0.0, 1.0, 0.0), a, sc)
+    b = pose((0.6, -0.09, 0.1))                  # d = 0.19: Tilt, same function
+    r = e.evaluate(b, sc)
+    assert r.state == 'tilt'
+    assert r.reward_terms['distance'] == pytest.approx(20 * 0.02)
+    e.plan((0.0, -1.0, 0.0), b, sc)
+    r = e.evaluate(pose((0.6, -0.13, 0.1)), sc)    # d = 0.23 > 0.22: back, moved away
+    assert (r.previous_state, r.state) == ('tilt', 'translational')
+    assert r.reward_terms['distance'] == pytest.approx(-20 * 0.04)
+
+
+def test_engine_total_is_the_sum_of_terms_and_uses_the_applied_action():
+    sc = Scene({'mug_tip': pose((0.6, 0.1, 0.1))})
+    e = SctEngine(POURING, 'sct-shaped', action_scale=0.5)
+    H = pose((0.3, 0.1, 0.3))
+    e.reset(H, sc)
+    r = e.step(H, (1.0, 0.0, 0.0), sc, events=Events(success=True))
+    assert r.reward_terms['action_cost'] == pytest.approx(-1.0)   # the policy's action
+    assert r.reward_terms['distance'] == pytest.approx(20 * 0.0125 * 0.3 /
+                                                       math.hypot(0.3, 0.2), rel=0.05)
+    assert r.reward == pytest.approx(sum(r.reward_terms.values()))
+    assert r.reward_terms['terminal'] == 20.0 and r.outcome == 'success'
