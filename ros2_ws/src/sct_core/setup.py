@@ -23,6 +23,7 @@ setup(
     license='BSD-3-Clause',
     entry_points={
         'console_scripts': [
+            'sct_engine = sct_core.engine_node:main',
         ],
     },
 )

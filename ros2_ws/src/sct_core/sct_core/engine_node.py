@@ -1,0 +1,400 @@
+"""sct_engine node: runs the SCT engine between the learner and the robot.
+
+    /sct/action (SctAction) -> [engine.command] -> /robot/target_pose (PoseStamped)
+    /robot/state (RobotState answering that target) -> [engine.update] -> /sct/status (SctStatus)
+    /sct/reset_episode (ResetEpisode) -> forwarded to /robot/reset (ResetRobot)
+
+The node only converts messages, holds parameters and episode bookkeeping; all SCT logic is in
+sct_core.engine.  Policies (see the package README):
+
+* Actions: NaN / inf / wrong length -> rejected, replaced by the zero action (the robot holds
+  its pose, projected on the state's constraints) and answered with a normal status;
+  finite values outside [-1, 1] -> clipped.  Counted in actions_rejected / actions_clamped.
+* Messages of another episode, of a step other than the expected one (stale, duplicate,
+  ahead), arriving while a step is in progress or after the episode ended, and robot states
+  older than the last one accepted, are dropped (no answer) and counted in messages_dropped.
+* A step is answered when a robot state carrying the target's stamp arrives (and at least
+  step_period after the target was sent); if none arrives within response_timeout (steady
+  time), the step is answered with terminated = true and outcome ABORTED, so a learner never
+  waits forever.
+"""
+import argparse
+import math
+import sys
+import threading
+import time
+
+import rclpy
+import rclpy.utilities
+import yaml
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sct_msgs.msg import EpisodeOutcome, RobotState, SctAction, SctStatus
+from sct_msgs.srv import ResetEpisode, ResetRobot
+
+from .engine import CLAMPED, REJECTED, SctEngine, sanitize_action
+from .geometry import Scene
+from .loader import load_template
+from .rewards import Events, Outcome, make_reward
+from .ros_conversions import pose_to_se3, se3_to_pose
+
+assert int(Outcome.ABORTED) == EpisodeOutcome.OUTCOME_ABORTED
+
+PARAMETERS = (
+    ('template', 'pouring', 'template name (config/<name>.yaml of sct_core) or a YAML path'),
+    ('condition', 'sct-shaped', 'reward condition: sct-shaped, sct-sparse, shaped or sparse'),
+    ('action_scale', 1.0, 'factor on the validated action before the Input Mapping (> 0)'),
+    ('step_period', 0.0, 'least time (s, node clock) from a target to the state that ends its '
+                         'step; 0: the first state answering the target (lock-step)'),
+    ('response_timeout', 5.0, 'steady seconds to wait for the robot to answer a target'),
+    ('reset_timeout', 10.0, 'seconds to wait for /robot/reset'),
+    ('max_steps', 0, 'truncate episodes after this many steps (0: robot timeout flag only)'),
+    ('base_frame', 'base', 'frame_id of targets when the robot state gives none'),
+    ('template_overrides', '', 'YAML mapping overriding template parameters'),
+    ('reward_overrides', '', 'YAML mapping overriding reward parameters'),
+)
+
+
+def stamp_ns(t):
+    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+
+
+def ns_to_time(ns):
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def scene_from_state(msg):
+    if len(msg.object_names) != len(msg.object_poses):
+        raise ValueError(f'{len(msg.object_names)} object names for '
+                         f'{len(msg.object_poses)} object poses')
+    return Scene({n: pose_to_se3(p) for n, p in zip(msg.object_names, msg.object_poses)})
+
+
+def events_from_state(msg):
+    return Events(success=msg.success, collision=msg.collision, spill=msg.spill,
+                  timeout=msg.timeout)
+
+
+class _Pending:
+    __slots__ = ('step', 'stamp_ns', 'sent_node_ns', 'sent_steady', 'answer',
+                 'constraints_acted')
+
+    def __init__(self, step, stamp, sent_node_ns, constraints_acted):
+        self.step = step
+        self.constraints_acted = constraints_acted  # of the plan that made the target
+        self.stamp_ns = stamp
+        self.sent_node_ns = sent_node_ns
+        self.sent_steady = time.monotonic()
+        self.answer = None  # a RobotState answering the target, waiting for step_period
+
+
+class SctEngineNode(Node):
+
+    def __init__(self):
+        super().__init__('sct_engine')
+        for name, default, doc in PARAMETERS:
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc))
+        gp = self.get_parameter
+        overrides = self._yaml_param('template_overrides')
+        self.template = load_template(gp('template').value, overrides)
+        reward = make_reward(gp('condition').value, self._yaml_param('reward_overrides'),
+                             self.template.target_frame)
+        self.engine = SctEngine(self.template, reward, float(gp('action_scale').value),
+                                int(gp('max_steps').value))
+        self.step_period = float(gp('step_period').value)
+        self.response_timeout = float(gp('response_timeout').value)
+        self.reset_timeout = float(gp('reset_timeout').value)
+        self.base_frame = gp('base_frame').value
+        if self.step_period < 0.0 or not self.response_timeout > 0.0:
+            raise ValueError('step_period must be >= 0 and response_timeout > 0')
+
+        self._lock = threading.RLock()
+        self._episode = None
+        self._ended = True
+        self._expected_step = 0
+        self._pending = None
+        self._pose = None
+        self._scene = None
+        self._frame_id = self.base_frame
+        self._last_state_key = None
+        self._reset_state_key = None
+        self._last_target_ns = 0
+        self.actions_clamped = 0
+        self.actions_rejected = 0
+        self.messages_dropped = 0
+
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        io = MutuallyExclusiveCallbackGroup()
+        self._target_pub = self.create_publisher(PoseStamped, '/robot/target_pose', qos)
+        self._status_pub = self.create_publisher(SctStatus, '/sct/status', qos)
+        self.create_subscription(SctAction, '/sct/action', self._on_action, qos,
+                                 callback_group=io)
+        self.create_subscription(RobotState, '/robot/state', self._on_state, qos,
+                                 callback_group=io)
+        # Watches a pending step (step_period, response_timeout); runs only while one is.
+        self._timer = self.create_timer(0.01, self._on_timer, callback_group=io,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._timer.cancel()
+        self._reset_client = self.create_client(ResetRobot, '/robot/reset',
+                                                callback_group=ReentrantCallbackGroup())
+        self.create_service(ResetEpisode, '/sct/reset_episode', self._on_reset,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.get_logger().info(
+            f'template {self.template.name!r} ({self.template.source}), condition '
+            f'{reward.condition}, states {list(self.template.states)}, action scale '
+            f'{self.engine.action_scale}, step period {self.step_period} s')
+
+    def _yaml_param(self, name):
+        text = self.get_parameter(name).value
+        if not text:
+            return None
+        value = yaml.safe_load(text)
+        if not isinstance(value, dict):
+            raise ValueError(f'parameter {name} must be a YAML mapping, got {text!r}')
+        return value
+
+    # ---- helpers
+
+    def _drop(self, why):
+        self.messages_dropped += 1
+        self.get_logger().warning(f'dropped: {why}', throttle_duration_sec=1.0)
+
+    def _now_ns(self):
+        return self.get_clock().now().nanoseconds
+
+    def _status(self, episode, step):
+        s = SctStatus()
+        s.header.stamp = self.get_clock().now().to_msg()
+        s.episode = episode
+        s.step = step
+        s.template_name = self.template.name
+        s.actions_clamped = self.actions_clamped
+        s.actions_rejected = self.actions_rejected
+        s.messages_dropped = self.messages_dropped
+        return s
+
+    # ---- learner side
+
+    def _on_action(self, msg):
+        with self._lock:
+            if self._episode is None or msg.episode != self._episode:
+                return self._drop(f'action of episode {msg.episode} (current {self._episode})')
+            if self._ended:
+                return self._drop(f'action step {msg.step}: episode {msg.episode} has ended')
+            if self._pending is not None:
+                return self._drop(f'action step {msg.step} while step {self._pending.step} '
+                                  'is in progress')
+            if msg.step != self._expected_step:
+                kind = 'stale or duplicate' if msg.step < self._expected_step else 'unexpected'
+                return self._drop(f'{kind} action step {msg.step} (expected '
+                                  f'{self._expected_step})')
+            action, verdict, reason = sanitize_action(msg.action, self.template.n_inputs)
+            if verdict == REJECTED:
+                self.actions_rejected += 1
+                self.get_logger().warning(f'step {msg.step}: action rejected ({reason}); '
+                                          'holding the pose', throttle_duration_sec=1.0)
+            elif verdict == CLAMPED:
+                self.actions_clamped += 1
+            plan = self.engine.plan(action, self._pose, self._scene)
+            ns = max(self._now_ns(), self._last_target_ns + 1)
+            self._last_target_ns = ns
+            target = PoseStamped()
+            target.header.stamp = ns_to_time(ns)
+            target.header.frame_id = self._frame_id
+            se3_to_pose(plan.target, target.pose)
+            self._pending = _Pending(msg.step, ns, self._now_ns(), plan.constraints_acted)
+            self._target_pub.publish(target)
+            self._timer.reset()
+
+    # ---- robot side
+
+    def _on_state(self, msg):
+        with self._lock:
+            if self._episode is None:
+                return
+            if msg.episode != self._episode:
+                return self._drop(f'robot state of episode {msg.episode} '
+                                  f'(current {self._episode})')
+            key = (stamp_ns(msg.header.stamp), msg.step)
+            if key == self._reset_state_key:
+                return  # the reset's initial state, also published on the topic
+            if self._last_state_key is not None and key <= self._last_state_key:
+                return self._drop(f'robot state step {msg.step} older than or equal to the '
+                                  'last one accepted')
+            try:
+                pose = pose_to_se3(msg.tool_pose)
+                scene = scene_from_state(msg)
+                self.engine.check_scene(scene)
+            except ValueError as exc:
+                return self._drop(f'invalid robot state step {msg.step}: {exc}')
+            self._last_state_key = key
+            self._pose, self._scene = pose, scene
+            if msg.header.frame_id:
+                self._frame_id = msg.header.frame_id
+            pending = self._pending
+            if pending is not None and stamp_ns(msg.target_stamp) == pending.stamp_ns:
+                pending.answer = (msg, pose, scene)
+                if self._now_ns() - pending.sent_node_ns >= self.step_period * 1e9:
+                    self._finish(pending.answer)
+
+    def _on_timer(self):
+        with self._lock:
+            pending = self._pending
+            if pending is None:
+                self._timer.cancel()
+                return
+            if (pending.answer is not None
+                    and self._now_ns() - pending.sent_node_ns >= self.step_period * 1e9):
+                self._finish(pending.answer)
+            elif time.monotonic() - pending.sent_steady > self.response_timeout:
+                self._abort_step(pending)
+
+    def _finish(self, answer):
+        """The robot answered the pending step: update the engine, publish the status."""
+        msg, pose, scene = answer
+        pending = self._pending
+        self._pending = None
+        result = self.engine.evaluate(pose, scene, events_from_state(msg))
+        s = self._status(self._episode, pending.step)
+        s.state = result.state
+        s.previous_state = result.previous_state
+        s.transition_distance = float(result.transition_distance)
+        s.reward = float(result.reward)
+        s.reward_term_names = list(result.reward_terms)
+        s.reward_terms = [float(v) for v in result.reward_terms.values()]
+        s.observation = [float(v) for v in result.observation]
+        s.constraint_active = bool(pending.constraints_acted)
+        s.constraints_acted = list(pending.constraints_acted)
+        s.terminated = bool(result.terminated)
+        s.truncated = bool(result.truncated)
+        s.outcome = result.outcome_code
+        self._expected_step = pending.step + 1
+        self._ended = result.terminated or result.truncated
+        self._status_pub.publish(s)
+
+    def _abort_step(self, pending):
+        self.get_logger().error(f'episode {self._episode} step {pending.step}: no robot state '
+                                f'answered the target within {self.response_timeout} s; '
+                                'aborting the episode')
+        self._pending = None
+        self._ended = True
+        self.engine.abort()
+        s = self._status(self._episode, pending.step)
+        s.state = s.previous_state = self.engine.state
+        s.transition_distance = math.nan
+        s.terminated = True
+        s.outcome = int(Outcome.ABORTED)
+        self._status_pub.publish(s)
+
+    # ---- reset
+
+    def _on_reset(self, request, response):
+        with self._lock:
+            # Until the robot has reset, nothing of the old or the new episode is applied.
+            self._episode = None
+            self._ended = True
+            self._pending = None
+            self.engine.abort()
+        if not self._reset_client.wait_for_service(timeout_sec=self.reset_timeout):
+            response.success = False
+            response.message = f'/robot/reset is not available after {self.reset_timeout} s'
+            return response
+        # A target published before the robot's subscription is matched would be lost and the
+        # step would time out: wait for the match here, once per episode.
+        deadline = time.monotonic() + self.reset_timeout
+        while (self._target_pub.get_subscription_count() == 0
+               and time.monotonic() < deadline):
+            time.sleep(0.02)
+        if self._target_pub.get_subscription_count() == 0:
+            response.success = False
+            response.message = 'nothing subscribes to /robot/target_pose'
+            return response
+        done = threading.Event()
+        future = self._reset_client.call_async(
+            ResetRobot.Request(episode=request.episode, seed=request.seed))
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(self.reset_timeout):
+            future.cancel()
+            response.success = False
+            response.message = f'/robot/reset did not answer within {self.reset_timeout} s'
+            return response
+        robot = future.result()
+        if robot is None or not robot.success:
+            response.success = False
+            response.message = f'/robot/reset failed: {robot.message if robot else "no result"}'
+            return response
+        state = robot.initial_state
+        try:
+            pose = pose_to_se3(state.tool_pose)
+            scene = scene_from_state(state)
+            with self._lock:
+                evaluation = self.engine.reset(pose, scene)
+                self._episode = request.episode
+                self._ended = False
+                self._expected_step = 0
+                self._pose, self._scene = pose, scene
+                self._last_state_key = (stamp_ns(state.header.stamp), state.step)
+                self._reset_state_key = self._last_state_key
+                if state.header.frame_id:
+                    self._frame_id = state.header.frame_id
+                s = self._status(request.episode, 0)
+        except ValueError as exc:
+            response.success = False
+            response.message = f'robot initial state unusable: {exc}'
+            return response
+        s.state = s.previous_state = evaluation.state
+        s.transition_distance = float(evaluation.transition_distance)
+        s.observation = [float(v) for v in evaluation.observation]
+        s.reward_term_names = list(self.engine.reward_names)
+        s.reward_terms = [0.0] * len(self.engine.reward_names)
+        response.success = True
+        response.message = (f'episode {request.episode}: {robot.message}' if robot.message
+                            else f'episode {request.episode} started')
+        response.initial_status = s
+        self.get_logger().info(f'episode {request.episode} started in state {evaluation.state} '
+                               f'(distance {evaluation.transition_distance:.3f})')
+        return response
+
+
+def parse_args(argv):
+    """Command line without the ROS arguments: only --help; settings are ROS parameters."""
+    lines = '\n'.join(f'  {name} (default {default!r}): {doc}'
+                      for name, default, doc in PARAMETERS)
+    parser = argparse.ArgumentParser(
+        prog='sct_engine', formatter_class=argparse.RawDescriptionHelpFormatter,
+        description='SCT engine node: /sct/action + /robot/state -> /robot/target_pose + '
+                    '/sct/status; serves /sct/reset_episode (forwarded to /robot/reset).',
+        epilog='ROS parameters (--ros-args -p name:=value):\n' + lines)
+    return parser.parse_args(argv)
+
+
+def main(args=None):
+    argv = sys.argv if args is None else args
+    parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = SctEngineNode()
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:  # a bad template or parameter: nothing can run
+        get_logger('sct_engine').fatal(str(exc))
+        raise SystemExit(1)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,348 @@
+"""The sct_engine node over real DDS: step ids, validation counters, drops, timeouts.
+
+The engine under test is the installed executable (`ros2 run sct_core sct_engine`).  The robot
+it talks to is a test fixture defined at the bottom of this file and run in its own process: a
+kinematic robot that serves /robot/reset and answers every /robot/target_pose with a
+RobotState whose tool is exactly at the target.  It stands in for the robot (sim or hardware
+bridge), not for the thing under test.
+"""
+import math
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+MUG = (0.6, 0.1, 0.1)
+START = (0.35, -0.2, 0.35)
+
+if __name__ != '__main__':
+    import threading
+    import time
+
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rlsct_testing import NodeProcess, executable, wait_for
+    from sct_msgs.msg import EpisodeOutcome, RobotState, SctAction, SctStatus
+    from sct_msgs.srv import ResetEpisode
+
+    from sct_core import Scene, load_template, pose
+    from sct_core.ros_conversions import pose_to_se3
+
+    pytestmark = pytest.mark.ros
+    POURING = load_template('pouring')
+    QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class Learner:
+    """The test's side of the graph: publishes actions, collects statuses and targets."""
+
+    def __init__(self):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node('test_learner', context=self.ctx)
+        self.lock = threading.Lock()
+        self.statuses = []
+        self.targets = []
+        self.action_pub = self.node.create_publisher(SctAction, '/sct/action', QOS)
+        self.state_pub = self.node.create_publisher(RobotState, '/robot/state', QOS)
+        self.node.create_subscription(SctStatus, '/sct/status', self._on_status, QOS)
+        self.node.create_subscription(PoseStamped, '/robot/target_pose', self._on_target, QOS)
+        self.reset_client = self.node.create_client(ResetEpisode, '/sct/reset_episode')
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on_status(self, msg):
+        with self.lock:
+            self.statuses.append(msg)
+
+    def _on_target(self, msg):
+        with self.lock:
+            self.targets.append(msg)
+
+    def connect(self, timeout=30.0):
+        assert self.reset_client.wait_for_service(timeout_sec=timeout), 'no /sct/reset_episode'
+        wait_for(lambda: self.action_pub.get_subscription_count() > 0
+                 and self.state_pub.get_subscription_count() > 0, timeout, what='engine topics')
+
+    def reset(self, episode, seed=0, timeout=20.0):
+        future = self.reset_client.call_async(ResetEpisode.Request(episode=episode, seed=seed))
+        wait_for(future.done, timeout, what=f'reset of episode {episode}')
+        return future.result()
+
+    def act(self, episode, step, action):
+        msg = SctAction(episode=episode, step=step, action=[float(a) for a in action])
+        self.action_pub.publish(msg)
+
+    def status(self, episode, step, timeout=10.0):
+        def find():
+            with self.lock:
+                return [s for s in self.statuses if s.episode == episode and s.step == step]
+        wait_for(lambda: find(), timeout, what=f'status of episode {episode} step {step}')
+        found = find()
+        assert len(found) == 1, f'{len(found)} statuses for episode {episode} step {step}'
+        return found[0]
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+@pytest.fixture
+def processes(tmp_path):
+    """Start processes (own process group, output in a log); stop them and print their logs.
+
+    (conftest's ros_node fixture reads a NodeProcess's output after stop() closed its log,
+    which raises; this fixture reads the log file instead.)
+    """
+    import os
+    import pathlib
+    procs = []
+
+    def start(argv, label):
+        p = NodeProcess([str(a) for a in argv], tmp_path / f'{label}.{len(procs)}.log',
+                        dict(os.environ))
+        procs.append((label, p))
+        return p
+
+    yield start
+    for label, p in procs:
+        p.stop()
+        sys.stdout.write(f'--- {label} ---\n{pathlib.Path(p.log_path).read_text()}\n')
+
+
+@pytest.fixture
+def graph(processes):
+    """Start the kinematic robot and the engine; yield (learner, start_fn)."""
+    def start(robot_args=(), engine_args=()):
+        robot = processes([sys.executable, __file__, '--robot', *robot_args], 'kinematic_robot')
+        engine = processes([executable('sct_core', 'sct_engine'), '--ros-args', '-p',
+                            'response_timeout:=1.5', *engine_args], 'sct_engine')
+        learner.connect()
+        return robot, engine
+
+    learner = Learner()
+    yield learner, start
+    learner.close()
+
+
+def scene():
+    return Scene({'mug_tip': pose(MUG)})
+
+
+def target_se3(msg):
+    return pose_to_se3(msg.pose)
+
+
+def assert_safe(status, target_msg):
+    """The target satisfies every active constraint of the state its step started in."""
+    H = target_se3(target_msg)
+    for name, v in POURING.states[status.previous_state].violations(H, scene()).items():
+        assert v <= 1e-6, f'step {status.step} ({status.previous_state}): {name} violated {v}'
+
+
+def seek(position, goal):
+    return np.clip((np.asarray(goal) - np.asarray(position)) / 0.025, -1.0, 1.0)
+
+
+def test_actions_answered_with_matching_step_ids(graph):
+    learner, start = graph
+    start()
+    r = learner.reset(1, seed=7)
+    assert r.success, r.message
+    s0 = r.initial_status
+    assert (s0.episode, s0.step, s0.state, s0.template_name) == (1, 0, 'translational',
+                                                                 'pouring')
+    np.testing.assert_allclose(s0.observation[:3], np.subtract(START, MUG), atol=1e-9)
+    position = np.array(START)
+    hover = np.array(MUG) + (-0.02, -0.02, 0.072)   # near the pour point, from the side
+    states = []
+    for k in range(40):
+        a = seek(position, hover)
+        if states and states[-1] == 'pour':
+            a = (0.0, 1.0, 0.0)
+        learner.act(1, k, a)
+        s = learner.status(1, k)
+        states.append(s.state)
+        assert s.reward == pytest.approx(sum(s.reward_terms))
+        assert list(s.reward_term_names) == ['distance', 'action_cost', 'terminal']
+        assert len(s.observation) == 6 and not s.terminated
+        with learner.lock:
+            assert len(learner.targets) == k + 1
+            target = learner.targets[k]
+        assert target.header.frame_id == 'base'
+        assert_safe(s, target)
+        position = target_se3(target).translation
+        # the observation is the pose the robot reached (the target) in the mug tip frame
+        np.testing.assert_allclose(s.observation[:3], position - MUG, atol=1e-9)
+    assert states[0] == 'translational' and 'tilt' in states and states[-1] == 'pour'
+    assert s.actions_clamped == s.actions_rejected == s.messages_dropped == 0
+    # a new episode: actions of the old one are dropped
+    assert learner.reset(2).success
+    learner.act(1, 40, (0.0, 0.0, 0.0))
+    learner.act(2, 0, (0.0, 0.0, 0.0))
+    s = learner.status(2, 0)
+    assert s.state == 'translational' and s.messages_dropped == 1
+
+
+def test_fuzzed_bad_actions_give_no_unsafe_target(graph):
+    learner, start = graph
+    start()
+    assert learner.reset(1).success
+    rng = np.random.default_rng(3)
+    position = np.array(START)
+    hover = np.array(MUG) + (-0.02, -0.02, 0.072)
+    rejected = clamped = 0
+    n_steps = 60
+    for k in range(n_steps):
+        kind = rng.integers(6)
+        a = list(seek(position, hover) + rng.normal(0, 0.3, 3))
+        if kind == 0:
+            a[rng.integers(3)] = math.nan
+        elif kind == 1:
+            a[rng.integers(3)] = rng.choice([math.inf, -math.inf])
+        elif kind == 2:
+            a = list(rng.uniform(-1, 1, rng.choice([0, 1, 2, 4, 6])))
+        elif kind == 3:
+            a = list(rng.choice([-1.0, 1.0], 3) * 10.0 ** rng.uniform(0.1, 12, 3))
+        if kind in (0, 1, 2):
+            rejected += 1
+        elif any(abs(x) > 1.0 for x in a):
+            clamped += 1
+        learner.act(1, k, a)
+        s = learner.status(1, k)
+        with learner.lock:
+            target = learner.targets[k]
+        assert_safe(s, target)
+        if kind in (0, 1, 2):   # rejected: the robot holds (the projected) pose
+            np.testing.assert_allclose(target_se3(target).translation, position, atol=0.03)
+        position = target_se3(target).translation
+    assert (s.actions_rejected, s.actions_clamped) == (rejected, clamped)
+    assert s.messages_dropped == 0
+    assert s.state in ('tilt', 'pour')
+
+
+def test_stale_duplicate_and_foreign_messages_are_dropped(graph):
+    learner, start = graph
+    start()
+    assert learner.reset(5).success
+    learner.act(5, 0, (0.5, 0.0, 0.0))
+    s = learner.status(5, 0)
+    assert s.messages_dropped == 0
+    learner.act(5, 0, (0.5, 0.0, 0.0))        # duplicate
+    learner.act(5, 3, (0.5, 0.0, 0.0))        # ahead of the expected step 1
+    learner.act(4, 1, (0.5, 0.0, 0.0))        # another episode
+    foreign = RobotState(episode=99, step=1)  # a robot state of another episode
+    foreign.header.frame_id = 'base'
+    learner.state_pub.publish(foreign)
+    time.sleep(1.0)
+    with learner.lock:
+        assert len(learner.statuses) == 1 and len(learner.targets) == 1
+    learner.act(5, 1, (0.5, 0.0, 0.0))
+    s = learner.status(5, 1)
+    assert s.messages_dropped == 4
+    with learner.lock:
+        assert len(learner.statuses) == 2 and len(learner.targets) == 2
+
+
+def test_silent_robot_aborts_the_step_and_reset_recovers(graph):
+    learner, start = graph
+    start(robot_args=('--mute-after', '2'))
+    assert learner.reset(1).success
+    for k in range(2):
+        learner.act(1, k, (0.2, 0.2, 0.0))
+        assert not learner.status(1, k).terminated
+    t0 = time.monotonic()
+    learner.act(1, 2, (0.2, 0.2, 0.0))
+    s = learner.status(1, 2, timeout=10.0)
+    assert 1.0 < time.monotonic() - t0 < 8.0
+    assert s.terminated and s.outcome == EpisodeOutcome.OUTCOME_ABORTED
+    learner.act(1, 3, (0.2, 0.2, 0.0))        # the episode has ended: dropped
+    assert learner.reset(2).success
+    learner.act(2, 0, (0.2, 0.2, 0.0))
+    s = learner.status(2, 0)
+    assert not s.terminated and s.messages_dropped == 1
+
+
+def test_bad_template_stops_the_node(processes):
+    node = processes([executable('sct_core', 'sct_engine'), '--ros-args', '-p',
+                      'template:=no_such'], 'sct_engine')
+    wait_for(lambda: not node.alive(), 20.0, what='the engine to exit')
+    assert node.proc.returncode == 1
+    node._log.flush()
+    assert "no template named 'no_such'" in pathlib.Path(node.log_path).read_text()
+
+
+# ----------------------------------------------------------------------------------------
+# Test fixture, run as `python test_engine_node.py --robot [--mute-after N]`: a kinematic
+# robot standing in for the sim / hardware bridge.
+
+def robot_main(argv):
+    import rclpy
+    from geometry_msgs.msg import Pose, PoseStamped
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sct_msgs.msg import RobotState
+    from sct_msgs.srv import ResetRobot
+
+    mute_after = int(argv[argv.index('--mute-after') + 1]) if '--mute-after' in argv else None
+
+    def make_pose(p):
+        m = Pose()
+        m.position.x, m.position.y, m.position.z = p
+        m.orientation.w = 1.0
+        return m
+
+    class KinematicRobot(Node):
+        def __init__(self):
+            super().__init__('kinematic_robot')
+            qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+            self.episode, self.step, self.tool = 0, 0, make_pose(START)
+            self.pub = self.create_publisher(RobotState, '/robot/state', qos)
+            self.create_subscription(PoseStamped, '/robot/target_pose', self.on_target, qos)
+            self.create_service(ResetRobot, '/robot/reset', self.on_reset)
+
+        def state(self, target_stamp=None):
+            s = RobotState(episode=self.episode, step=self.step, tool_pose=self.tool)
+            s.header.stamp = self.get_clock().now().to_msg()
+            s.header.frame_id = 'base'
+            if target_stamp is not None:
+                s.target_stamp = target_stamp
+            s.object_names = ['mug_tip']
+            s.object_poses = [make_pose(MUG)]
+            return s
+
+        def on_reset(self, request, response):
+            self.episode, self.step, self.tool = request.episode, 0, make_pose(START)
+            response.success = True
+            response.message = f'kinematic robot, seed {request.seed}'
+            response.initial_state = self.state()
+            self.pub.publish(response.initial_state)   # also on the topic, as a sim may do
+            return response
+
+        def on_target(self, msg):
+            if mute_after is not None and self.step >= mute_after:
+                return
+            self.tool = msg.pose
+            self.step += 1
+            self.pub.publish(self.state(msg.header.stamp))
+
+    rclpy.init()
+    node = KinematicRobot()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    robot_main(sys.argv[1:])
