@@ -37,7 +37,8 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (ExternalShutdownException, ShutdownException,
+                              SingleThreadedExecutor)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -523,16 +524,26 @@ def parse_args(argv):
     return p.parse_args(argv)
 
 
+def _spin(executor) -> None:
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException, ShutdownException):
+        pass
+
+
 def main(argv=None):
     argv = sys.argv if argv is None else argv
     parse_args(remove_ros_args(argv)[1:])
     rclpy.init(args=argv)
     node = None
+    code = 0
+    reset_executor = SingleThreadedExecutor()
+    reset_thread = None
     try:
         node = SaraBridge()
-        reset_executor = SingleThreadedExecutor()
         reset_executor.add_node(node.reset_node)
-        threading.Thread(target=reset_executor.spin, daemon=True).start()
+        reset_thread = threading.Thread(target=_spin, args=(reset_executor,), daemon=True)
+        reset_thread.start()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
@@ -540,13 +551,16 @@ def main(argv=None):
         pass
     except ValueError as exc:
         print(f'sara_bridge: {exc}', file=sys.stderr)
-        return 2
+        code = 2
     finally:
+        reset_executor.shutdown(timeout_sec=2.0)
+        if reset_thread is not None:
+            reset_thread.join(2.0)
         if node is not None:
             node.reset_node.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == '__main__':
