@@ -178,21 +178,23 @@ def main(argv=None):
     from sct_sim.pouring import PouringSim
     from sct_sim.scripted import SCRIPTS
 
-    if args.targets is not None:
-        script = target_script(args.targets)
-        label = str(args.targets)
-    else:
-        if args.script not in SCRIPTS:
-            print(f'render: unknown script {args.script!r}; choose from {sorted(SCRIPTS)}',
-                  file=sys.stderr)
-            return 2
-        script = SCRIPTS[args.script]()
-        label = f'script {args.script}'
+    try:
+        if args.targets is not None:
+            script = target_script(args.targets)
+            label = str(args.targets)
+        else:
+            if args.script not in SCRIPTS:
+                raise ValueError(f'unknown script {args.script!r}; choose from {sorted(SCRIPTS)}')
+            script = SCRIPTS[args.script]()
+            label = f'script {args.script}'
+        sim = PouringSim()
+        writer = FrameWriter(sim, args.out, args.camera, args.width, args.height)
+    except (ValueError, OSError) as exc:
+        print(f'render: {exc}', file=sys.stderr)
+        return 2
     args.out.mkdir(parents=True, exist_ok=True)
     for old in args.out.glob('frame_*.png'):
         old.unlink()
-    sim = PouringSim()
-    writer = FrameWriter(sim, args.out, args.camera, args.width, args.height)
     try:
         obs = render_episode(sim, script, writer, args.seed, args.every, args.max_steps)
     finally:
