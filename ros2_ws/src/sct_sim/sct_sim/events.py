@@ -81,6 +81,14 @@ class EventMonitor:
         self.mug = mug
         self._ball_names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
                             for b in index.ball_bodies]
+        # Python-native copies of the lookup tables for the per-tick loop.
+        self._ball_bodies = [int(b) for b in index.ball_bodies]
+        self._ball_geom_list = [int(g) for g in index.ball_geoms]
+        self._ball_geoms = set(self._ball_geom_list)
+        self._container_bodies = (int(index.thermos_body), int(index.mug_body))
+        self._is_robot = index.geom_is_robot.tolist()
+        self._is_obstacle = index.geom_is_obstacle.tolist()
+        self._is_ground = index.geom_is_ground.tolist()
         self.reset()
 
     def reset(self) -> None:
@@ -95,33 +103,46 @@ class EventMonitor:
 
     def places(self, data: mujoco.MjData) -> list[str]:
         """Where each ball is now (IN_THERMOS, IN_MUG or OUTSIDE)."""
-        ix = self.index
+        # Plain Python on a handful of floats: several times faster than numpy at this size,
+        # and this runs every control tick.
+        xpos, xmat = data.xpos, data.xmat
+        frames = [(shape, xpos[body].tolist(), xmat[body].tolist())
+                  for shape, body in zip((self.thermos, self.mug), self._container_bodies)]
         tol = self.params.floor_tolerance
-        balls = data.xpos[ix.ball_bodies]
-        in_thermos = inside(self.thermos, data.xpos[ix.thermos_body],
-                            data.xmat[ix.thermos_body], balls, tol)
-        in_mug = inside(self.mug, data.xpos[ix.mug_body], data.xmat[ix.mug_body], balls, tol)
-        return [IN_THERMOS if t else (IN_MUG if m else OUTSIDE)
-                for t, m in zip(in_thermos.tolist(), in_mug.tolist())]
+        out = []
+        for body in self._ball_bodies:
+            x, y, z = xpos[body].tolist()
+            place = OUTSIDE
+            for (shape, (ox, oy, oz), r), name in zip(frames, (IN_THERMOS, IN_MUG)):
+                dx, dy, dz = x - ox, y - oy, z - oz
+                lx = r[0] * dx + r[3] * dy + r[6] * dz
+                ly = r[1] * dx + r[4] * dy + r[7] * dz
+                lz = r[2] * dx + r[5] * dy + r[8] * dz
+                if (lx * lx + ly * ly < shape.inner_radius ** 2
+                        and shape.bottom - tol <= lz <= shape.height):
+                    place = name
+                    break
+            out.append(place)
+        return out
 
     def update(self, data: mujoco.MjData, dt: float) -> EventFlags:
         """Update the trackers after `dt` seconds of physics; returns the flags now."""
         ix = self.index
         flags = EventFlags()
         details = []
-        n = data.ncon
-        if n:
-            pairs = data.contact.geom[:n]
-            g1, g2 = pairs[:, 0], pairs[:, 1]
-            hit = (ix.geom_is_robot[g1] & ix.geom_is_obstacle[g2]) | (
-                ix.geom_is_robot[g2] & ix.geom_is_obstacle[g1])
-            if hit.any():
+        pairs = data.contact.geom[:data.ncon].tolist() if data.ncon else ()
+        robot, obstacle, ground = self._is_robot, self._is_obstacle, self._is_ground
+        grounded_balls = set()
+        for a, b in pairs:
+            if not flags.collision and ((robot[a] and obstacle[b]) or (robot[b] and obstacle[a])):
                 flags.collision = True
-                k = int(np.flatnonzero(hit)[0])
-                a, b = int(g1[k]), int(g2[k])
-                if not ix.geom_is_robot[a]:
+                if not robot[a]:
                     a, b = b, a
                 details.append(f'{self._body_name(a)} touched {self._body_name(b)}')
+            if ground[b] and a in self._ball_geoms:
+                grounded_balls.add(a)
+            elif ground[a] and b in self._ball_geoms:
+                grounded_balls.add(b)
 
         places = self.places(data)
         self.ball_places = places
@@ -131,16 +152,11 @@ class EventMonitor:
                 self.time_outside[i] = 0.0
                 continue
             self.time_outside[i] += dt
-            grounded = False
-            if n:
-                ball = ix.ball_geoms[i]
-                grounded = bool(np.any(((g1 == ball) & ix.geom_is_ground[g2])
-                                       | ((g2 == ball) & ix.geom_is_ground[g1])))
             name = self._ball_names[i]
-            if grounded:
+            if self._ball_geom_list[i] in grounded_balls:
                 flags.spill = True
                 details.append(f'{name} landed outside the mug')
-            elif data.xpos[ix.ball_bodies[i]][2] + BALL_RADIUS < rim_z:
+            elif data.xpos[self._ball_bodies[i]][2] + BALL_RADIUS < rim_z:
                 flags.spill = True
                 details.append(f'{name} fell past the mug')
             elif self.time_outside[i] > self.params.spill_timeout:

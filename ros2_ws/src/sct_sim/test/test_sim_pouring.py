@@ -148,3 +148,30 @@ def test_sim_params_reject_bad_values():
         dataclasses.replace(SimParams(), mug_range=(-0.1, 0.0))
     with pytest.raises(ValueError, match='before the first reset'):
         PouringSim().step(pin.SE3.Identity())
+
+
+def test_ball_places_agree_with_the_container_geometry(sim):
+    """The per-tick classification (plain Python) against the vectorised geometry helper, for
+    balls put at random places around both containers."""
+    import mujoco
+
+    from sct_sim.events import IN_MUG, IN_THERMOS, OUTSIDE, inside
+
+    sim.reset(8)
+    m, d, ix = sim.model, sim.data, sim.index
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(300):
+        centre = d.xpos[ix.thermos_body] if rng.random() < 0.5 else d.xpos[ix.mug_body]
+        for adr in ix.ball_qpos:
+            d.qpos[adr:adr + 3] = centre + rng.uniform([-0.05, -0.05, -0.02], [0.05, 0.05, 0.2])
+        mujoco.mj_kinematics(m, d)
+        balls = d.xpos[ix.ball_bodies]
+        in_t = inside(THERMOS_SHAPE, d.xpos[ix.thermos_body], d.xmat[ix.thermos_body], balls,
+                      sim.monitor.params.floor_tolerance)
+        in_m = inside(MUG_SHAPE, d.xpos[ix.mug_body], d.xmat[ix.mug_body], balls,
+                      sim.monitor.params.floor_tolerance)
+        expected = [IN_THERMOS if t else IN_MUG if mm else OUTSIDE for t, mm in zip(in_t, in_m)]
+        assert sim.monitor.places(d) == expected
+        seen.update(expected)
+    assert seen == {IN_THERMOS, IN_MUG, OUTSIDE}
