@@ -5,7 +5,6 @@ feedback='operator') and a stand-in for sct_engine that ends every episode after
 operator runs as its own process on a pty, and keys are typed into it as a person would.
 """
 import os
-import pty
 import re
 import signal
 import subprocess
