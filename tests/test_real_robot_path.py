@@ -155,7 +155,12 @@ def test_training_through_driver_bridge_engine_with_operator_judgments(processes
                  60, what='the learner ending or asking for one more scene reset')
         if train.poll() is None:
             operator.type('r')
-        assert train.wait(60) == 0
+        log_file = runs / 'real' / 'episodes.jsonl'
+        logged = log_file.read_text().count('\n') if log_file.exists() else 0
+        wait_for(lambda: train.poll() is not None, 60,
+                 what=f'the learner ending after its budget of {len(JUDGMENTS)} episodes '
+                      f'({logged} logged in episodes.jsonl)')
+        assert train.returncode == 0
         assert f'episode {len(JUDGMENTS) + 1}   step' not in operator.text(mark)
     finally:
         executor.shutdown()
