@@ -101,10 +101,14 @@ def validate_pose(pose: pin.SE3, what: str = 'target') -> None:
         raise ValueError(f'{what} rotation is not a rotation matrix: {rotation.tolist()}')
 
 
-@dataclass
 class _Interpolation:
-    linear_step: float = 0.0
-    angular_step: float = 0.0
+    """The reference's way to the target: equal increments over a number of ticks, the
+    translation along a straight line, the rotation along the geodesic (body frame)."""
+
+    __slots__ = ('dp', 'n_lin', 'dR', 'n_ang')
+
+    def __init__(self, dp=None, n_lin=0, dR=None, n_ang=0):
+        self.dp, self.n_lin, self.dR, self.n_ang = dp, n_lin, dR, n_ang
 
 
 class CartesianController:
@@ -235,35 +239,38 @@ class CartesianController:
             return check
         self.target = target.copy()
         p = self.params
-        max_lin = p.max_linear_speed * self.dt
-        max_ang = p.max_angular_speed * self.dt
-        if duration is None:
-            self._interp = _Interpolation(max_lin, max_ang)
-        else:
+        ref = self.reference
+        delta = target.translation - ref.translation
+        rot = pin.log3(ref.rotation.T @ target.rotation)
+        dist = math.sqrt(delta @ delta)
+        angle = math.sqrt(rot @ rot)
+        # Ticks each part needs at the speed limits; with a duration, at least that many.
+        n_lin = math.ceil(dist / (p.max_linear_speed * self.dt) - 1e-9)
+        n_ang = math.ceil(angle / (p.max_angular_speed * self.dt) - 1e-9)
+        if duration is not None:
             if not duration > 0:
                 raise ValueError(f'duration must be > 0, got {duration}')
             ticks = max(1, int(round(duration / self.dt)))
-            dist = np.linalg.norm(target.translation - self.reference.translation)
-            angle = np.linalg.norm(pin.log3(self.reference.rotation.T @ target.rotation))
-            self._interp = _Interpolation(min(dist / ticks, max_lin), min(angle / ticks, max_ang))
+            n_lin, n_ang = max(n_lin, ticks), max(n_ang, ticks)
+        n_lin, n_ang = max(n_lin, 1), max(n_ang, 1)
+        self._interp = _Interpolation(delta / n_lin, n_lin, pin.exp3(rot / n_ang), n_ang)
         return check
 
     def _advance_reference(self) -> None:
-        ref, tgt = self.reference, self.target
-        delta = tgt.translation - ref.translation
-        dist = math.sqrt(delta @ delta)
-        step = self._interp.linear_step
-        if dist <= step:
-            position = tgt.translation
+        it = self._interp
+        if it.n_lin == 0 and it.n_ang == 0:
+            return
+        ref = self.reference
+        if it.n_lin:
+            it.n_lin -= 1
+            position = self.target.translation if it.n_lin == 0 else ref.translation + it.dp
         else:
-            position = ref.translation + delta * (step / dist)
-        rot = pin.log3(ref.rotation.T @ tgt.rotation)
-        angle = math.sqrt(rot @ rot)
-        step = self._interp.angular_step
-        if angle <= step:
-            rotation = tgt.rotation
+            position = ref.translation
+        if it.n_ang:
+            it.n_ang -= 1
+            rotation = self.target.rotation if it.n_ang == 0 else ref.rotation @ it.dR
         else:
-            rotation = ref.rotation @ pin.exp3(rot * (step / angle))
+            rotation = ref.rotation
         self.reference = pin.SE3(rotation, position)
 
     def tick(self, q_measured) -> np.ndarray:
