@@ -131,7 +131,8 @@ class Scene:
 
     def set(self, name, H):
         if not isinstance(H, pin.SE3):
-            raise ValueError(f'scene frame {name!r} must be a pinocchio.SE3, got {type(H).__name__}')
+            raise ValueError(f'scene frame {name!r} must be a pinocchio.SE3, '
+                             f'got {type(H).__name__}')
         self._poses[name] = H
         t = H.translation
         self._positions[name] = (float(t[0]), float(t[1]), float(t[2]))
@@ -146,13 +147,15 @@ class Scene:
         try:
             return self._poses[name]
         except KeyError:
-            raise ValueError(f'scene has no frame {name!r} (frames: {sorted(self._poses)})') from None
+            raise ValueError(f'scene has no frame {name!r} '
+                             f'(frames: {sorted(self._poses)})') from None
 
     def position(self, name):
         try:
             return self._positions[name]
         except KeyError:
-            raise ValueError(f'scene has no frame {name!r} (frames: {sorted(self._poses)})') from None
+            raise ValueError(f'scene has no frame {name!r} '
+                             f'(frames: {sorted(self._poses)})') from None
 
 
 def horizontal_direction(p, target, u, min_horizontal):

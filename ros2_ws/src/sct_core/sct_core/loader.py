@@ -400,5 +400,6 @@ class _Loader:
         text = {'number': 'a number', 'positive': 'a number > 0', 'nonnegative': 'a number >= 0',
                 'frame': 'a scene frame name (string)', 'inputs': 'a list of input indices',
                 'axes': 'a list of axes x, y, z', 'vector3': 'a list of 3 numbers',
-                'gain': 'a number > 0 or a list of numbers > 0', 'body': "'tip' or 'tool'"}[arg.kind]
+                'gain': 'a number > 0 or a list of numbers > 0',
+                'body': "'tip' or 'tool'"}[arg.kind]
         return text + (f' ({arg.doc})' if arg.doc else '')

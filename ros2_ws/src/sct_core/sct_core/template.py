@@ -229,13 +229,18 @@ class SctState:
         hi = m_hi = None         # margin <= 0 (high enough)
         z_prev = m_prev = None
         side = 0
-        for _ in range(100):
+        for it in range(100):
             if hi is None:
+                # No bracket yet: the fixed-point step z + margin, or the secant step when it
+                # goes further (margin may fall slowly: lifting also raises the requirement);
+                # an overshoot only brackets the root.  Steps double if it stays unbracketed.
                 step = m
                 if z_prev is not None and m_prev != m:
                     secant = -m * (z - z_prev) / (m - m_prev)
-                    if 0.0 < secant < 10.0 * m:
-                        step = secant
+                    if secant > step:
+                        step = min(secant, 1.0)
+                if it >= 8:
+                    step *= 2.0 ** (it - 7)
                 z_prev, m_prev = z, m
                 z = z + step
             else:

@@ -95,11 +95,7 @@ class Learner:
 
 @pytest.fixture
 def processes(tmp_path):
-    """Start processes (own process group, output in a log); stop them and print their logs.
-
-    (conftest's ros_node fixture reads a NodeProcess's output after stop() closed its log,
-    which raises; this fixture reads the log file instead.)
-    """
+    """Start processes (own process group, output in a log); stop them and print their logs."""
     import os
     import pathlib
     procs = []
