@@ -17,10 +17,12 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
 def train_steps(env, steps, learning_starts, seed):
+    import dataclasses
+    import torch
     from stable_baselines3 import SAC
     from sct_learner.config import SacConfig
-    import dataclasses
     sac = dataclasses.replace(SacConfig(), learning_starts=learning_starts, buffer_size=100_000)
+    torch.set_num_threads(sac.torch_threads)
     model = SAC('MlpPolicy', env, seed=seed, verbose=0, **sac.sb3_kwargs('sct-shaped'))
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)

@@ -112,7 +112,7 @@ def test_sim_killed_mid_episode_gives_a_clear_error(ros_node, tmp_path):
     log.seek(0)
     out = log.read()
     assert code == 3, out
-    assert 'nobody publishes /robot/state' in out, out
+    assert '/robot/state went silent' in out and 'the sim or sara_bridge stopped answering' in out, out
     assert waited < 30, f'the learner took {waited:.0f} s to notice'
     # What was logged before the crash is still there, and the run can be resumed.
     assert episodes.read_text().count('\n') >= 1

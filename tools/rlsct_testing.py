@@ -24,7 +24,8 @@ class NodeProcess:
                                      env=env, start_new_session=True)
 
     def output(self):
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return pathlib.Path(self.log_path).read_text(errors='replace')
 
     def alive(self):

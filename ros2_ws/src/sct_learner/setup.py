@@ -23,6 +23,9 @@ setup(
     license='BSD-3-Clause',
     entry_points={
         'console_scripts': [
+            'train = sct_learner.train_node:main',
+            'bringup = sct_learner.bringup:main',
+            'experiment = sct_learner.experiment:main',
             'record = sct_learner.bags.record_node:main',
             'replay = sct_learner.bags.replay_node:main',
             'analyze = sct_learner.bags.analyze:console_main',

@@ -43,6 +43,9 @@ class SacConfig:
     """Entropy coefficient: 'auto' (learned, SB3's default) or a number as a string."""
     device: str = 'cpu'
     """Torch device for the networks."""
+    torch_threads: int = 1
+    """CPU threads of torch.  One is fastest for these small networks: more threads spin
+    against the sim and the other nodes for the same cores (measured 15x slower with 2)."""
 
     def hidden(self, condition: str) -> int:
         """Width of the hidden layers for a condition (SCT conditions use the smaller net)."""

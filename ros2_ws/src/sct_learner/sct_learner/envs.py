@@ -8,7 +8,7 @@ A backend runs one SCT step for an action and answers with a Transition:
   ``sara_bridge``), one SctAction out, one SctStatus back.
 
 Both execute the same library code, and the in-process backend passes poses through the same
-message conversion (``sct_core.poses``) the nodes use, so for one seed and one action sequence
+message conversion (``sct_core.msg_poses``) the nodes use, so for one seed and one action sequence
 the two produce the same transitions.
 """
 from __future__ import annotations
@@ -54,20 +54,27 @@ class SctGymEnv(gym.Env):
     """Episodes of the SCT task as a Gymnasium environment.
 
     Episode ids start at ``first_episode`` and grow by one per reset; ``scene_seed(episode)``
-    gives the seed of each episode's scene.  When an episode ends, ``info['episode']`` holds
-    its summary (outcome, return, length, spill, collision, states visited, constraint counts).
+    gives the seed of each episode's scene.  When an episode ends, ``info['sct_episode']`` holds
+    its summary (outcome, return, length, spill, collision, states visited, constraint counts)
+    and ``on_episode_end(summary)`` is called; when it returns False the run is over, and the
+    reset that SB3 makes right after every episode does not start another one on the robot
+    (it returns the last observation; ``finished`` is then True).
     """
 
     metadata = {'render_modes': []}
 
     def __init__(self, backend: Backend, first_episode: int = 1,
-                 scene_seed: Optional[Callable[[int], int]] = None):
+                 scene_seed: Optional[Callable[[int], int]] = None,
+                 on_episode_end: Optional[Callable[[dict], bool]] = None):
         super().__init__()
         self.backend = backend
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(backend.n_inputs,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
         self.next_episode = first_episode
         self.scene_seed = scene_seed
+        self.on_episode_end = on_episode_end
+        self.finished = False
+        self._last_obs = np.zeros(6, dtype=np.float32)
         self.episode = None
         self._step = 0
         self._return = 0.0
@@ -76,6 +83,8 @@ class SctGymEnv(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
+        if self.finished:
+            return self._last_obs, {'episode_id': None, 'state': '', 'finished': True}
         self.episode = self.next_episode
         self.next_episode += 1
         scene = seed if seed is not None else (
@@ -98,12 +107,17 @@ class SctGymEnv(gym.Env):
         info = {'episode_id': self.episode, 'state': t.state, 'outcome': t.outcome,
                 'reward_terms': dict(t.reward_terms), 'distance': t.transition_distance}
         if t.terminated or t.truncated:
-            info['episode'] = {
+            summary = {
                 'episode': self.episode, 'outcome': t.outcome if t.outcome != 'none' else 'aborted',
                 'return': self._return, 'length': self._step,
                 'spill': t.outcome == 'spill', 'collision': t.outcome == 'collision',
                 'steps_in_state': dict(self._states), 'constraint_counts': dict(self._constraints)}
-        return self._obs(t), float(t.reward), bool(t.terminated), bool(t.truncated), info
+            info['sct_episode'] = summary
+            if self.on_episode_end is not None and not self.on_episode_end(summary):
+                self.finished = True
+        obs = self._obs(t)
+        self._last_obs = obs
+        return obs, float(t.reward), bool(t.terminated), bool(t.truncated), info
 
     @staticmethod
     def _obs(t: Transition) -> np.ndarray:
@@ -129,7 +143,7 @@ class InProcessBackend:
     def __init__(self, condition: str = 'sct-shaped', template: Optional[str] = None,
                  sim_params=None):
         from sct_core.engine import SctEngine, default_template_for
-        from sct_core.poses import message_roundtrip
+        from sct_core.msg_poses import message_roundtrip
         from sct_core.template import load_template
         from sct_sim.pouring import PouringSim
 

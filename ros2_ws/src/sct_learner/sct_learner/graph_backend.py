@@ -10,10 +10,10 @@ import time
 from typing import Optional
 
 import numpy as np
-import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sct_msgs.msg import EpisodeOutcome, SctAction, SctStatus
+from sct_msgs.msg import EpisodeOutcome, RobotState, SctAction, SctStatus
 from sct_msgs.srv import ResetEpisode
 
 from sct_learner.envs import Transition
@@ -46,8 +46,11 @@ class GraphBackend:
 
     def __init__(self, node: Node, n_inputs: int, step_timeout: float = 10.0,
                  reset_timeout: float = 60.0, feedback: str = 'sim',
-                 outcome_timeout: float = 0.0, remind_every: float = 15.0):
+                 outcome_timeout: float = 0.0, remind_every: float = 15.0,
+                 condition: str = 'sct-shaped'):
+        from sct_core.rewards import make_reward
         self.node = node
+        self.terminal = make_reward(condition).params
         self.n_inputs = n_inputs
         self.step_timeout = step_timeout
         self.reset_timeout = reset_timeout
@@ -61,11 +64,23 @@ class GraphBackend:
         self.dropped = 0
         self.refused_outcomes = 0
         self.episode: Optional[int] = None
+        # An executor of the node's own context, so the backend works in any context.
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
         node.create_subscription(SctStatus, '/sct/status', self._on_status, QOS)
         node.create_subscription(EpisodeOutcome, '/sct/episode_outcome', self._on_outcome, QOS)
+        # Liveness of each side, for the diagnosis: DDS keeps a killed peer on the graph for
+        # its whole lease, so "has a publisher" alone does not tell that it still answers.
+        # Robot states are taken raw (never deserialized): only their arrival time matters.
+        self.last_seen = {'/robot/state': None, '/sct/status': None}
+        node.create_subscription(RobotState, '/robot/state', self._on_robot_state, QOS, raw=True)
 
     # -- message intake ------------------------------------------------------------------
+    def _on_robot_state(self, _raw: bytes):
+        self.last_seen['/robot/state'] = time.monotonic()
+
     def _on_status(self, msg: SctStatus):
+        self.last_seen['/sct/status'] = time.monotonic()
         if msg.episode != self.episode:
             self.dropped += 1
             return
@@ -87,13 +102,22 @@ class GraphBackend:
         while not done():
             if deadline is not None and time.monotonic() >= deadline:
                 return False
-            rclpy.spin_once(self.node, timeout_sec=0.05)
+            self.executor.spin_once(timeout_sec=0.05)
         return True
 
     # -- diagnosis -----------------------------------------------------------------------
-    def diagnose(self) -> str:
+    def diagnose(self, since: Optional[float] = None) -> str:
+        """What is missing or silent; ``since``: when the unanswered request was sent."""
         n = self.node
         missing = []
+        if since is not None:
+            for topic, who in (('/robot/state', 'the sim or sara_bridge'),
+                               ('/sct/status', 'sct_engine')):
+                last = self.last_seen[topic]
+                if last is None or last < since:
+                    ago = 'never' if last is None else f'{time.monotonic() - last:.1f} s ago'
+                    missing.append(f'{topic} went silent (last message {ago}): {who} stopped '
+                                   f'answering')
         if n.count_subscribers('/sct/action') == 0:
             missing.append('nobody subscribes /sct/action (is sct_engine running?)')
         if n.count_publishers('/sct/status') == 0:
@@ -137,9 +161,10 @@ class GraphBackend:
         msg.header.stamp = self.node.get_clock().now().to_msg()
         self.pub.publish(msg)
         key = (episode, step)
+        sent = time.monotonic()
         if not self._spin_until(lambda: key in self._statuses, self.step_timeout):
             raise GraphError(f'no /sct/status for episode {episode} step {step} within '
-                             f'{self.step_timeout:.1f} s: {self.diagnose()}')
+                             f'{self.step_timeout:.1f} s: {self.diagnose(since=sent)}')
         t = transition_from_status(self._statuses.pop(key))
         if (t.terminated or t.truncated) and self.feedback == 'operator':
             t = self._with_operator_judgment(episode, t)
@@ -158,9 +183,27 @@ class GraphBackend:
                 n = self.node.count_publishers('/sct/episode_outcome')
                 hint = '' if n else ' (no operator node publishes /sct/episode_outcome)'
                 log.warning(f'still waiting for the judgment of episode {episode}{hint}')
-        judged = OUTCOME_NAMES.get(self._outcomes[episode].outcome, 'failure')
-        t.outcome = judged
+        return self.apply_judgment(t, self._outcomes[episode].outcome)
+
+    def apply_judgment(self, t: Transition, outcome_code: int) -> Transition:
+        """The last transition of an episode as the person judged it.
+
+        The engine ended the episode at its step limit without knowing the result; the
+        judgment replaces the terminal reward term with the condition's terminal reward for the
+        judged outcome, and a judged success, spill or failure is a terminal event (SAC does
+        not bootstrap through it).
+        """
+        from sct_core.rewards import TERMINAL, Outcome
+        outcome = Outcome(outcome_code) if outcome_code in iter(Outcome) else Outcome.FAILURE
+        old = t.reward_terms.get('terminal', 0.0)
+        new = float(self.terminal.value(outcome))
+        t.reward = t.reward - old + new
+        t.reward_terms = dict(t.reward_terms, terminal=new)
+        t.outcome = OUTCOME_NAMES.get(int(outcome), 'failure')
+        if outcome in TERMINAL:
+            t.terminated, t.truncated = True, False
         return t
 
     def close(self):
-        pass
+        self.executor.remove_node(self.node)
+        self.executor.shutdown()

@@ -121,7 +121,8 @@ def run(node: LearnerNode, args) -> int:
     n_inputs = SctEngine(template, train_cfg.condition).n_inputs
     backend = GraphBackend(node, n_inputs, step_timeout=train_cfg.step_timeout,
                            reset_timeout=train_cfg.reset_timeout, feedback=train_cfg.feedback,
-                           outcome_timeout=train_cfg.outcome_timeout)
+                           outcome_timeout=train_cfg.outcome_timeout,
+                           condition=train_cfg.condition)
     log.info(f'waiting for the graph (condition {train_cfg.condition}, feedback '
              f'{train_cfg.feedback})')
 

@@ -108,7 +108,11 @@ class Run:
 
 
 class EpisodeCallback(BaseCallback):
-    """Logs each finished episode, checkpoints, shows progress and applies the budget and stop rule."""
+    """Logs each finished episode, checkpoints, shows progress and applies the budget and stop rule.
+
+    ``log_episode`` is the environment's ``on_episode_end`` hook: it runs inside env.step, so
+    the decision to stop is known before SB3 resets the environment for another episode.
+    """
 
     def __init__(self, run: Run, session_start_wall: float, on_episode=None):
         super().__init__()
@@ -119,6 +123,7 @@ class EpisodeCallback(BaseCallback):
         self.stopped_by_rule = False
         self.on_episode = on_episode
         self.bar = None
+        self.keep_going = True
 
     def _on_training_start(self):
         if self.cfg.progress:
@@ -127,12 +132,12 @@ class EpisodeCallback(BaseCallback):
                             unit='ep', desc=self.cfg.condition, dynamic_ncols=True)
 
     def _on_step(self) -> bool:
-        for info in self.locals.get('infos', []):
-            summary = info.get('episode')
-            if isinstance(summary, dict) and 'outcome' in summary:
-                if not self._log_episode(summary):
-                    return False
-        return True
+        return self.keep_going
+
+    def log_episode(self, s: dict) -> bool:
+        """Record one finished episode; False once the budget or the stop rule is reached."""
+        self.keep_going = self._log_episode(s)
+        return self.keep_going
 
     def _log_episode(self, s: dict) -> bool:
         cfg, log = self.cfg, self.run.log
@@ -140,7 +145,7 @@ class EpisodeCallback(BaseCallback):
             episode=s['episode'], outcome=s['outcome'], ret=float(s['return']),
             length=int(s['length']), spill=bool(s['spill']), collision=bool(s['collision']),
             wall_time=self.wall_before + time.monotonic() - self.wall0,
-            steps_total=int(self.num_timesteps),
+            steps_total=log.steps_total + int(s['length']),
             extra={'steps_in_state': s.get('steps_in_state', {}),
                    'constraint_counts': s.get('constraint_counts', {}),
                    'judge': s.get('judge', 'sim' if cfg.feedback == 'sim' else 'operator')})
@@ -151,7 +156,7 @@ class EpisodeCallback(BaseCallback):
         self.logger.record('episode/success_rate', rate)
         self.logger.record('episode/spill', float(record.spill))
         self.logger.record('episode/collision', float(record.collision))
-        self.logger.dump(self.num_timesteps)
+        self.logger.dump(record.steps_total)
         if self.bar is not None:
             self.bar.update(1)
             self.bar.set_postfix(success=f'{rate:.2f}', last=record.outcome, refresh=False)
@@ -172,6 +177,9 @@ class EpisodeCallback(BaseCallback):
 
 
 def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
+    import torch
+    if run.sac.torch_threads > 0:
+        torch.set_num_threads(run.sac.torch_threads)
     tb = str(run.dir / 'tensorboard') if run.train.tensorboard else None
     if resume and run.has_checkpoint():
         model = SAC.load(run.checkpoint_model, env=env, device=run.sac.device,
@@ -202,6 +210,7 @@ def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg:
         if len(run.log.records) < cfg.episodes:
             model = make_model(env, run, resume)
             callback = EpisodeCallback(run, time.monotonic(), on_episode)
+            env.on_episode_end = callback.log_episode
             try:
                 model.learn(total_timesteps=10 ** 12, callback=callback,
                             reset_num_timesteps=not resume, tb_log_name='sac',
