@@ -1,8 +1,6 @@
 """The sim node over real rclpy/DDS: reset, lock-step steps with matching ids, the automatic
 judge, holding after the end, and the real-time mode."""
-import os
 import subprocess
-import sys
 import threading
 import time
 
@@ -20,7 +18,7 @@ from sct_core.ros_conversions import pose_to_se3, se3_to_pose
 from sct_msgs.msg import EpisodeOutcome, RobotState
 from sct_msgs.srv import ResetRobot
 
-from rlsct_testing import NodeProcess, executable, wait_for
+from rlsct_testing import executable, wait_for
 from sct_sim.pouring import PouringSim
 
 pytestmark = pytest.mark.ros
@@ -91,25 +89,6 @@ class Probe:
 
 
 @pytest.fixture
-def sim_node(tmp_path):
-    """Start the installed `sim` with ROS arguments; its output is printed after the test
-    (read before the process is stopped, which closes the log)."""
-    started = []
-
-    def start(*ros_args):
-        node = NodeProcess([str(executable('sct_sim', 'sim')), '--ros-args', *ros_args],
-                           tmp_path / f'sim.{len(started)}.log', dict(os.environ))
-        started.append(node)
-        return node
-
-    yield start
-    for node in started:
-        output = node.output()
-        node.stop()
-        sys.stdout.write(f'--- output of {" ".join(node.argv)} ---\n{output}\n')
-
-
-@pytest.fixture
 def probe():
     p = Probe()
     yield p
@@ -122,8 +101,8 @@ def test_sim_help_exits_cleanly():
     assert out.returncode == 0 and 'lockstep' in out.stdout
 
 
-def test_lockstep_reset_and_steps_match_the_library(sim_node, probe):
-    sim_node('-p', 'mode:=lockstep', '-p', 'max_steps:=40')
+def test_lockstep_reset_and_steps_match_the_library(ros_node, probe):
+    ros_node('sct_sim', 'sim', '--ros-args', '-p', 'mode:=lockstep', '-p', 'max_steps:=40')
     reply = probe.reset(7, 11)
     assert reply.success, reply.message
     init = reply.initial_state
@@ -159,8 +138,8 @@ def test_lockstep_reset_and_steps_match_the_library(sim_node, probe):
     assert seconds == pytest.approx([0.3 + 0.1 * k for k in range(len(seconds))], abs=1e-6)
 
 
-def test_the_judge_reports_a_collision_once_and_the_sim_then_holds(sim_node, probe):
-    sim_node('-p', 'mode:=lockstep')
+def test_the_judge_reports_a_collision_once_and_the_sim_then_holds(ros_node, probe):
+    ros_node('sct_sim', 'sim', '--ros-args', '-p', 'mode:=lockstep')
     reply = probe.reset(3, 5)
     assert reply.success
     pose = pose_to_se3(reply.initial_state.tool_pose)
@@ -192,8 +171,8 @@ def test_the_judge_reports_a_collision_once_and_the_sim_then_holds(sim_node, pro
     assert not reply.initial_state.collision
 
 
-def test_bad_targets_are_answered_with_the_reason(sim_node, probe):
-    sim_node('-p', 'mode:=lockstep')
+def test_bad_targets_are_answered_with_the_reason(ros_node, probe):
+    ros_node('sct_sim', 'sim', '--ros-args', '-p', 'mode:=lockstep')
     reply = probe.reset(1, 2)
     pose = pose_to_se3(reply.initial_state.tool_pose)
     state = probe.answer(probe.send(pose, frame='world'))
@@ -204,8 +183,8 @@ def test_bad_targets_are_answered_with_the_reason(sim_node, probe):
     assert pose_to_se3(state.tool_pose).isApprox(pose, 1e-3)
 
 
-def test_realtime_mode_ticks_on_the_wall_clock(sim_node, probe):
-    sim_node('-p', 'mode:=realtime')
+def test_realtime_mode_ticks_on_the_wall_clock(ros_node, probe):
+    ros_node('sct_sim', 'sim', '--ros-args', '-p', 'mode:=realtime')
     reply = probe.reset(2, 8)
     assert reply.success
     pose = pose_to_se3(reply.initial_state.tool_pose)
