@@ -333,6 +333,11 @@ def test_episode_table_rules_for_judges_duplicates_and_cut_runs():
     code = {v: k for k, v in OUTCOME_NAMES.items()} | {'failure': 5}
     edited[i] = dataclasses.replace(edited[i], msg=_with(edited[i].msg, source='operator',
                                                          outcome=code[verdict]))
+    # An operator judgment of episode 1 arriving once episode 2 runs is refused (as the
+    # learner does).
+    late = next(j for j, m in enumerate(edited) if m.episode == 2 and m.topic == '/sct/action')
+    edited.insert(late + 1, dataclasses.replace(edited[i], episode=1, msg=_with(
+        edited[i].msg, episode=1, source='operator', outcome=5)))
     # Episode 3: the final status did not end the episode; the sim's judgment decides.
     last3 = max(j for j, m in enumerate(edited) if m.topic == '/sct/status' and m.episode == 3)
     sim3 = next(m for m in edited if m.topic == '/sct/episode_outcome' and m.episode == 3)

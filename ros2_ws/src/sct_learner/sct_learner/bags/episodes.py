@@ -11,8 +11,9 @@ Rules (the learner's own, so the table agrees with its episode log):
 * Steps: the SctStatus messages of the episode up to the first terminated or truncated one,
   one per step index (a repeated step index is a duplicate and counted once).  ``length`` is
   their number, ``return`` the sum of their rewards.
-* Outcome: a judgment from the operator (EpisodeOutcome with source 'operator') decides;
-  else the outcome of the episode's final SctStatus when it ended the episode (OUTCOME_NONE
+* Outcome: a judgment from the operator (EpisodeOutcome with source 'operator') received
+  while the episode was the latest one (before any message of a later episode; the learner
+  refuses later ones) decides; else the outcome of the episode's final SctStatus when it ended the episode (OUTCOME_NONE
   there reads 'aborted'); else the last EpisodeOutcome of any source; else 'aborted' (the run
   stopped in the middle of the episode).
 * spill / collision: the outcome is 'spill' / 'collision'.  ``robot_spill`` and
@@ -121,6 +122,7 @@ def episode_table(messages: Iterable[tuple[str, int, object]]) -> list[EpisodeRe
     """Episode rows, in order of each episode's first message, from (topic, stamp_ns, msg)."""
     accs: dict[int, _Acc] = {}
     bag_start = [None]
+    latest = [None]  # episode of the latest status or action: the running episode
 
     def acc_for(episode, stamp):
         acc = accs.get(episode)
@@ -135,12 +137,13 @@ def episode_table(messages: Iterable[tuple[str, int, object]]) -> list[EpisodeRe
         if topic == STATUS_TOPIC:
             acc = acc_for(int(msg.episode), stamp)
             acc.steps.setdefault(int(msg.step), (stamp, msg))
+            latest[0] = int(msg.episode)
         elif topic == OUTCOME_TOPIC:
             outcome_name(msg.outcome)  # rejects an unknown value early
             acc = acc_for(int(msg.episode), stamp)
             if msg.outcome != 0:
                 acc.judged = msg
-                if msg.source == 'operator':
+                if msg.source == 'operator' and latest[0] in (None, int(msg.episode)):
                     acc.operator = msg
         elif topic == STATE_TOPIC:
             acc = acc_for(int(msg.episode), stamp)
@@ -149,6 +152,7 @@ def episode_table(messages: Iterable[tuple[str, int, object]]) -> list[EpisodeRe
         elif topic == ACTION_TOPIC:
             acc = acc_for(int(msg.episode), stamp)
             acc.action_ns.setdefault(int(msg.step), stamp)
+            latest[0] = int(msg.episode)
     start = bag_start[0] or 0
     return [_record(acc, start) for acc in accs.values() if acc.steps or acc.judged is not None]
 

@@ -27,6 +27,7 @@ from pathlib import Path
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -129,7 +130,15 @@ class Recorder(Node):
             if flush_now:
                 self.bag.flush(metadata=False)
 
-        self._subs[topic] = self.create_subscription(cls, topic, on_message, qos, raw=True)
+        # Only the 'matched' event: with rclpy's EventsExecutor (Jazzy) a 'message_lost'
+        # handler can deadlock in take_data under load.
+        events = SubscriptionEventCallbacks(
+            matched=lambda info, topic=topic: self._on_matched(topic, info))
+        self._subs[topic] = self.create_subscription(cls, topic, on_message, qos, raw=True,
+                                                     event_callbacks=events)
+
+    def _on_matched(self, topic, info):
+        self.get_logger().info(f'{topic}: {info.current_count} publisher(s) matched')
 
     def _discover(self):
         names = dict(self.get_topic_names_and_types())

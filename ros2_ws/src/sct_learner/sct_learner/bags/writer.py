@@ -113,6 +113,13 @@ class BagWriter:
         self.close()
         return False
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Store a string in the bag's metadata custom_data (written at the next flush)."""
+        if key == STATE_KEY:
+            raise ValueError(f'custom_data key {key!r} is kept by BagWriter itself')
+        self._writer.set_custom_data(str(key), str(value))
+        self._metadata_stale = True
+
     # -- topics and messages -----------------------------------------------------------------
     @property
     def topics(self) -> dict[str, str]:
