@@ -87,7 +87,9 @@ class GraphBackend:
         self._statuses[(msg.episode, msg.step)] = msg
 
     def _on_outcome(self, msg: EpisodeOutcome):
-        if self.feedback == 'operator' and msg.source != 'operator':
+        # With the sim's automatic judge the status of the last step carries the outcome, and
+        # the judge's message may arrive after the next episode started: nothing to wait for.
+        if self.feedback != 'operator' or msg.source != 'operator':
             return
         if msg.episode != self.episode:
             self.refused_outcomes += 1
