@@ -98,12 +98,14 @@ def stream(episodes, max_steps, seed):
                               SyntheticParams(episodes=episodes, max_steps=max_steps)))
 
 
-def test_record_counts_and_values_match_what_was_published(ros, start_node, tmp_path):
+@pytest.mark.parametrize('kind', ['events', 'single'])
+def test_record_counts_and_values_match_what_was_published(ros, start_node, tmp_path, kind):
     node, executor = ros
     bag = tmp_path / 'bags' / 'run_a'
-    recorder = start_node('sct_learner', 'record', '--run', 'run_a', '--ros-args', '-p',
-                        f'bag_dir:={tmp_path / "bags"}', '-p', 'topics:=[/extra/chatter]',
-                        '-p', 'discovery_period:=0.2', '-p', 'condition:=sct-shaped')
+    recorder = start_node('sct_learner', 'record', '--run', 'run_a', '--executor', kind,
+                          '--ros-args', '-p', f'bag_dir:={tmp_path / "bags"}',
+                          '-p', 'topics:=[/extra/chatter]', '-p', 'discovery_period:=0.2',
+                          '-p', 'condition:=sct-shaped')
     pubs = graph_publishers(node)
     from std_msgs.msg import String
     chatter = node.create_publisher(String, '/extra/chatter', QOS)

@@ -13,9 +13,9 @@ Rules (the learner's own, so the table agrees with its episode log):
   their number, ``return`` the sum of their rewards.
 * Outcome: a judgment from the operator (EpisodeOutcome with source 'operator') received
   while the episode was the latest one (before any message of a later episode; the learner
-  refuses later ones) decides; else the outcome of the episode's final SctStatus when it ended the episode (OUTCOME_NONE
-  there reads 'aborted'); else the last EpisodeOutcome of any source; else 'aborted' (the run
-  stopped in the middle of the episode).
+  refuses later ones) decides; else the outcome of the episode's final SctStatus when that
+  status ended the episode (OUTCOME_NONE there reads 'aborted'); else the last EpisodeOutcome
+  of any source; else 'aborted' (the run stopped in the middle of the episode).
 * spill / collision: the outcome is 'spill' / 'collision'.  ``robot_spill`` and
   ``robot_collision`` say whether any RobotState of the episode raised the flag.
 * steps_in_state: steps after which the FSM was in each state (SctStatus.state), starting

@@ -71,9 +71,9 @@ class Replayer(Node):
         """Publish each (due seconds, message) of `schedule` at its due time."""
         start = time.monotonic()
         for due, msg in schedule:
-            wait = start + due - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
+            # Sleep in slices so Ctrl-C (which shuts the context down) ends a long gap at once.
+            while (wait := start + due - time.monotonic()) > 0 and rclpy.ok():
+                time.sleep(min(wait, 0.1))
             if not rclpy.ok():
                 return
             self.publishers_by_topic[msg.topic].publish(msg.data)
@@ -137,8 +137,11 @@ def main(args=None):
                 node.play(replay_schedule(messages, reader.start_time, params))
                 if not options.loop or not rclpy.ok():
                     break
-            node.wait_acked()
-            node.get_logger().info(f'replayed {node.published} messages')
+            if rclpy.ok():
+                node.wait_acked()
+                node.get_logger().info(f'replayed {node.published} messages')
+            else:
+                print(f'replay: interrupted after {node.published} messages')
     except BagError as exc:
         print(f'replay: {exc}', file=sys.stderr)
         sys.exit(1)
