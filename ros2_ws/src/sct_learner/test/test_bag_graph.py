@@ -1,17 +1,14 @@
 """Recording the real graph: sct_engine + sim (lock-step) + recorder, driven by a scripted client
 and by the learner itself."""
 import json
-import os
 import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rlsct_testing import NodeProcess, executable, wait_for
+from rlsct_testing import executable, wait_for
 
 from sct_learner.bags import GRAPH_TOPICS, episode_table_from_bag, is_complete, iter_decoded
 
@@ -21,28 +18,11 @@ QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
 
 
-@pytest.fixture
-def start_node(tmp_path):
-    started = []
-
-    def start(package, name, *args):
-        log = tmp_path / f'{package}.{name}.{len(started)}.log'
-        proc = NodeProcess([str(executable(package, name)), *args], log, dict(os.environ))
-        started.append(proc)
-        return proc
-
-    yield start
-    for proc in reversed(started):
-        proc.stop()
-        sys.stdout.write(f'--- output of {" ".join(proc.argv)} ---\n'
-                         f'{Path(proc.log_path).read_text(errors="replace")}\n')
-
-
-def start_graph(start_node, bag, max_steps=40):
-    engine = start_node('sct_core', 'sct_engine', '--ros-args', '-p', 'template:=pouring',
+def start_graph(ros_node, bag, max_steps=40):
+    engine = ros_node('sct_core', 'sct_engine', '--ros-args', '-p', 'template:=pouring',
                         '-p', 'condition:=sct-shaped', '-p', f'max_steps:={max_steps}')
-    sim = start_node('sct_sim', 'sim', '--ros-args', '-p', 'mode:=lockstep')
-    recorder = start_node('sct_learner', 'record', '-o', str(bag))
+    sim = ros_node('sct_sim', 'sim', '--ros-args', '-p', 'mode:=lockstep')
+    recorder = ros_node('sct_learner', 'record', '-o', str(bag))
     return engine, sim, recorder
 
 
@@ -59,12 +39,12 @@ def fields(msg):
     return msg
 
 
-def test_recording_the_real_graph_keeps_every_message(start_node, tmp_path):
+def test_recording_the_real_graph_keeps_every_message(ros_node, tmp_path):
     from sct_msgs.msg import SctAction, SctStatus
     from sct_msgs.srv import ResetEpisode
 
     bag = tmp_path / 'graph_run'
-    engine, sim, recorder = start_graph(start_node, bag)
+    engine, sim, recorder = start_graph(ros_node, bag)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('scripted_client', context=context)
@@ -147,14 +127,14 @@ def test_recording_the_real_graph_keeps_every_message(start_node, tmp_path):
         assert record.ret == pytest.approx(sum(s.reward for s in mine), abs=0)
 
 
-def test_analyze_agrees_with_the_learners_episode_log(start_node, tmp_path):
+def test_analyze_agrees_with_the_learners_episode_log(ros_node, tmp_path):
     bag = tmp_path / 'bags' / 'learned'
-    _, _, recorder = start_graph(start_node, bag, max_steps=15)
+    _, _, recorder = start_graph(ros_node, bag, max_steps=15)
     # The engine's and the sim's publishers have met the recorder before the learner starts
     # (the table is built from their messages).
     for topic in ('/robot/target_pose', '/robot/state', '/sct/status'):
         wait_for(lambda: f'{topic}: 1 publisher(s) matched' in
-                 Path(recorder.log_path).read_text(), 60, what=f'the recorder to match {topic}')
+                 recorder.output(), 60, what=f'the recorder to match {topic}')
     runs = tmp_path / 'runs'
     done = subprocess.run(
         [str(executable('sct_learner', 'train')), '--runs-dir', str(runs), '--run', 'learned',

@@ -19,7 +19,7 @@ from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rlsct_testing import NodeProcess, executable, wait_for
+from rlsct_testing import executable, wait_for
 
 from sct_learner.bags import (GRAPH_TOPICS, episode_table_from_bag, is_complete, iter_decoded,
                               iter_messages, topic_counts)
@@ -50,27 +50,6 @@ def ros():
     rclpy.shutdown(context=context)
 
 
-@pytest.fixture
-def start_node(tmp_path):
-    """Start installed executables in their own process groups; stop them after the test."""
-    started = []
-
-    def start(package, name, *args):
-        log = tmp_path / f'{package}.{name}.{len(started)}.log'
-        proc = NodeProcess([str(executable(package, name)), *args], log, dict(os.environ))
-        started.append(proc)
-        return proc
-
-    yield start
-    for proc in started:
-        proc.stop()
-        sys.stdout.write(f'--- output of {" ".join(proc.argv)} ---\n{log_text(proc)}\n')
-
-
-def log_text(proc):
-    return Path(proc.log_path).read_text(errors='replace')
-
-
 def graph_publishers(node):
     return {t: node.create_publisher(message_class(ty), t, QOS) for t, ty in GRAPH_TOPICS.items()}
 
@@ -99,10 +78,10 @@ def stream(episodes, max_steps, seed):
 
 
 @pytest.mark.parametrize('kind', ['events', 'single'])
-def test_record_counts_and_values_match_what_was_published(ros, start_node, tmp_path, kind):
+def test_record_counts_and_values_match_what_was_published(ros, ros_node, tmp_path, kind):
     node, executor = ros
     bag = tmp_path / 'bags' / 'run_a'
-    recorder = start_node('sct_learner', 'record', '--run', 'run_a', '--executor', kind,
+    recorder = ros_node('sct_learner', 'record', '--run', 'run_a', '--executor', kind,
                           '--ros-args', '-p', f'bag_dir:={tmp_path / "bags"}',
                           '-p', 'topics:=[/extra/chatter]', '-p', 'discovery_period:=0.2',
                           '-p', 'condition:=sct-shaped')
@@ -118,7 +97,7 @@ def test_record_counts_and_values_match_what_was_published(ros, start_node, tmp_
         chatter.publish(String(data=f'hello {i}'))
     wait_acked(pubs)
     assert chatter.wait_for_all_acked(Duration(seconds=20))
-    assert recorder.stop() == 0, log_text(recorder)
+    assert recorder.stop() == 0, recorder.output()
     assert is_complete(bag)
     sent = {}
     for m in messages:
@@ -137,10 +116,10 @@ def test_record_counts_and_values_match_what_was_published(ros, start_node, tmp_
     assert bag_metadata(bag)['custom_data']['rlsct.condition'] == 'sct-shaped'
 
 
-def test_sigkill_leaves_a_bag_with_the_completed_episodes(ros, start_node, tmp_path):
+def test_sigkill_leaves_a_bag_with_the_completed_episodes(ros, ros_node, tmp_path):
     node, executor = ros
     bag = tmp_path / 'killed'
-    recorder = start_node('sct_learner', 'record', '-o', str(bag), '--ros-args', '-p',
+    recorder = ros_node('sct_learner', 'record', '-o', str(bag), '--ros-args', '-p',
                         'flush_period:=0.2')
     pubs = graph_publishers(node)
     wait_matched(pubs)
@@ -187,7 +166,7 @@ def test_sigkill_leaves_a_bag_with_the_completed_episodes(ros, start_node, tmp_p
     (('--rate', '3', '--topics', '/sct/status', '/sct/episode_outcome', '--start-offset',
       '0.4'), ('/sct/status', '/sct/episode_outcome'), 0.4),
 ], ids=['all', 'filtered'])
-def test_replay_fixture_bag_in_order(ros, start_node, options, topics, offset):
+def test_replay_fixture_bag_in_order(ros, ros_node, options, topics, offset):
     node, executor = ros
     assert is_complete(FIXTURE)
     recorded = list(iter_messages(FIXTURE))
@@ -200,30 +179,30 @@ def test_replay_fixture_bag_in_order(ros, start_node, options, topics, offset):
     subs = [node.create_subscription(message_class(GRAPH_TOPICS[t]), t,
                                      lambda data, t=t: received.append((t, data)), QOS,
                                      raw=True) for t in GRAPH_TOPICS]
-    replay = start_node('sct_learner', 'replay', str(FIXTURE), '--wait-subscribers', '1',
+    replay = ros_node('sct_learner', 'replay', str(FIXTURE), '--wait-subscribers', '1',
                       *options)
     deadline = time.monotonic() + 60
     while len(received) < len(expected) and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
     wait_for(lambda: not replay.alive(), 30, what='replay to finish')
     executor.spin_once(timeout_sec=0.2)
-    assert replay.proc.returncode == 0, log_text(replay)
+    assert replay.proc.returncode == 0, replay.output()
     for topic in GRAPH_TOPICS:
         assert [d for t, d in received if t == topic] == [d for t, d in expected if t == topic]
     assert len(received) == len(expected)
     del subs
 
 
-def test_analyze_on_a_recorded_run_reproduces_the_episode_log(ros, start_node, tmp_path):
+def test_analyze_on_a_recorded_run_reproduces_the_episode_log(ros, ros_node, tmp_path):
     node, executor = ros
     bag = tmp_path / 'run_b'
-    recorder = start_node('sct_learner', 'record', '-o', str(bag))
+    recorder = ros_node('sct_learner', 'record', '-o', str(bag))
     pubs = graph_publishers(node)
     wait_matched(pubs)
     messages = stream(episodes=12, max_steps=20, seed=33)
     publish(pubs, messages)
     wait_acked(pubs)
-    assert recorder.stop() == 0, log_text(recorder)
+    assert recorder.stop() == 0, recorder.output()
     log = tmp_path / 'episodes.jsonl'
     log.write_text(''.join(json.dumps(row) + '\n' for row in expected_log(messages)))
     out = tmp_path / 'analysis'
