@@ -30,9 +30,9 @@ import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -142,10 +142,15 @@ class SctEngineNode(Node):
         self._timer = self.create_timer(0.01, self._on_timer, callback_group=io,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._timer.cancel()
-        self._reset_client = self.create_client(ResetRobot, '/robot/reset',
-                                                callback_group=ReentrantCallbackGroup())
-        self.create_service(ResetEpisode, '/sct/reset_episode', self._on_reset,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+
+        # The reset service blocks while it waits for /robot/reset, so it lives on a node of
+        # its own, spun by its own thread (see main): the stepping path keeps a lean
+        # single-threaded executor, which costs far less per message than a multi-threaded one.
+        # The forwarded /robot/reset call is answered on the main executor while the service
+        # callback waits on the reset thread.
+        self._reset_client = self.create_client(ResetRobot, '/robot/reset')
+        self.reset_node = rclpy.create_node('sct_engine_reset', context=self.context)
+        self.reset_node.create_service(ResetEpisode, '/sct/reset_episode', self._on_reset)
         self.get_logger().info(
             f'template {self.template.name!r} ({self.template.source}), condition '
             f'{reward.condition}, states {list(self.template.states)}, action scale '
@@ -375,6 +380,13 @@ def parse_args(argv):
     return parser.parse_args(argv)
 
 
+def _spin_quietly(executor):
+    try:
+        executor.spin()
+    except ExternalShutdownException:
+        pass
+
+
 def main(args=None):
     argv = sys.argv if args is None else args
     parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
@@ -382,7 +394,11 @@ def main(args=None):
     node = None
     try:
         node = SctEngineNode()
-        executor = MultiThreadedExecutor(num_threads=4)
+        resets = SingleThreadedExecutor()
+        resets.add_node(node.reset_node)
+        threading.Thread(target=_spin_quietly, args=(resets,), name='reset_episode',
+                         daemon=True).start()
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -392,6 +408,7 @@ def main(args=None):
         raise SystemExit(1)
     finally:
         if node is not None:
+            node.reset_node.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
 

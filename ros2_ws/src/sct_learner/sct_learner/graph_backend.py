@@ -10,7 +10,7 @@ import time
 from typing import Optional
 
 import numpy as np
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sct_msgs.msg import EpisodeOutcome, RobotState, SctAction, SctStatus
@@ -65,7 +65,7 @@ class GraphBackend:
         self.refused_outcomes = 0
         self.episode: Optional[int] = None
         # An executor of the node's own context, so the backend works in any context.
-        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor = EventsExecutor(context=node.context)
         self.executor.add_node(node)
         node.create_subscription(SctStatus, '/sct/status', self._on_status, QOS)
         node.create_subscription(EpisodeOutcome, '/sct/episode_outcome', self._on_outcome, QOS)
@@ -168,6 +168,10 @@ class GraphBackend:
             raise GraphError(f'no /sct/status for episode {episode} step {step} within '
                              f'{self.step_timeout:.1f} s: {self.diagnose(since=sent)}')
         t = transition_from_status(self._statuses.pop(key))
+        if t.outcome == 'aborted':
+            # The engine gave up on the step: the robot did not answer its target in time.
+            raise GraphError(f'sct_engine aborted episode {episode} at step {step}: '
+                             f'{self.diagnose(since=sent)}')
         if (t.terminated or t.truncated) and self.feedback == 'operator':
             t = self._with_operator_judgment(episode, t)
         return t
