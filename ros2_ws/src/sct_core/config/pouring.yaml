@@ -31,6 +31,11 @@ parameters:
   # -- Tilt -> Pour: the tip within pour_radius of the pour point, pour_height above the mug tip
   pour_height: 0.075        # m; a thermos tilted 60 deg over the mug needs ~7.5 cm to clear it
   pour_radius: 0.035        # m; the opening is then over the mug's 70 mm bore
+  # The pour point sits this far from the mug axis towards the side the thermos comes from
+  # (+y of the mug frame in the pouring scene).  Tilted towards the mug, the balls leave over
+  # the far lip of the opening, which is then over the middle of the bore; and "towards the
+  # mug" stays well defined in Pour.  With the point on the axis most pours fell past the mug.
+  pour_offset: 0.03         # m
   # -- tilt
   approach_tilt_deg: 60.0   # tilt at tilted_distance in Tilt (0 at tilt_distance); balls stay in
   tilted_distance: 0.08     # tip to mug tip distance (m) where the Tilt state's tilt is complete
@@ -103,7 +108,7 @@ states:
         when: below
         threshold: $pour_radius
         distance: {type: frame_distance, name: pour_point_distance, target: mug_tip,
-                   offset: [0.0, 0.0, $pour_height]}
+                   offset: [0.0, $pour_offset, $pour_height]}
       - {to: translational, when: above, threshold: $untilt_distance}
 
   pour:

@@ -30,8 +30,9 @@ def seek(H, goal, gain=1.0 / 0.025):
 
 
 def pour_hover(mug=MUG):
-    """A point near the pour point above the mug, reached from the robot's side."""
-    return np.array(mug) + (-0.02, -0.02, 0.072)
+    """A point near the pour point (pour_offset towards +y of the mug, pour_height above it),
+    reached from the robot's side."""
+    return np.array(mug) + (-0.02, P['pour_offset'] - 0.02, 0.072)
 
 
 def run(engine, H, actions_fn, sc, n):
@@ -118,12 +119,13 @@ def test_one_transition_per_step_and_initial_state():
     e = SctEngine(POURING)
     sc = scene()
     # measured right at the pour point: still Translational after the reset ...
-    H = pose(np.array(MUG) + (0.0, -0.01, 0.075))
+    y = P['pour_offset'] - 0.01
+    H = pose(np.array(MUG) + (0.0, y, 0.075))
     assert e.reset(H, sc).state == 'translational'
     e.plan((0.0, 0.0, 0.0), H, sc)
     r = e.evaluate(H, sc)
     assert (r.previous_state, r.state) == ('translational', 'tilt')   # ... one step at a time
-    assert r.distances == {'tilt': pytest.approx(math.hypot(0.01, 0.075))}
+    assert r.distances == {'tilt': pytest.approx(math.hypot(y, 0.075))}
     e.plan((0.0, 0.0, 0.0), H, sc)
     r = e.evaluate(H, sc)
     assert (r.previous_state, r.state) == ('tilt', 'pour')

@@ -28,7 +28,7 @@ def test_pouring_template_matches_fig2_and_table1():
     assert [(x.to, x.when, x.threshold) for x in tr.transitions] == [('tilt', 'below', 0.20)]
     assert [(x.to, x.when, x.threshold) for x in tilt.transitions] == [
         ('pour', 'below', 0.035), ('translational', 'above', 0.22)]
-    assert tilt.transitions[0].distance.primitive.offset == (0.0, 0.0, 0.075)
+    assert tilt.transitions[0].distance.primitive.offset == (0.0, 0.03, 0.075)
     assert pour.transitions == ()
     assert tr.distance.type == tilt.distance.type == 'frame_distance'
     assert pour.distance.type == 'tilt_angle'

@@ -10,6 +10,8 @@ from sct_core.rewards import (ShapedParams, action_cost, sct_step_reward, shaped
 
 DEG = math.pi / 180.0
 POURING = load_template('pouring')
+# The pour point on the mug axis, for the hand-computed cases of the distance term.
+POURING_AXIS = load_template('pouring', parameters={'pour_offset': 0.0})
 
 
 # ------------------------------------------------------------------ Eq. 5 and Eq. 10-11
@@ -130,7 +132,7 @@ def tilt_pose(xy, z, tilt_deg, mug=(0.6, 0.1, 0.1)):
 
 def test_distance_term_at_tilt_to_pour_is_remeasured_with_the_pour_function():
     sc = Scene({'mug_tip': pose((0.6, 0.1, 0.1))})
-    e = SctEngine(POURING, 'sct-shaped')
+    e = SctEngine(POURING_AXIS, 'sct-shaped')
     prev = tilt_pose((0.6, 0.04), 0.175, 40.0)   # 0.06 from the pour point: Tilt
     e.reset(prev, sc, state='tilt')
     e.plan((0.0, 0.0, 0.0), prev, sc)
@@ -145,7 +147,7 @@ def test_distance_term_at_tilt_to_pour_is_remeasured_with_the_pour_function():
 
 def test_distance_term_at_a_state_change_can_be_zeroed():
     sc = Scene({'mug_tip': pose((0.6, 0.1, 0.1))})
-    e = SctEngine(POURING, make_reward('sct-shaped', {'on_state_change': 'zero'}))
+    e = SctEngine(POURING_AXIS, make_reward('sct-shaped', {'on_state_change': 'zero'}))
     prev = tilt_pose((0.6, 0.04), 0.175, 40.0)
     e.reset(prev, sc, state='tilt')
     e.plan((0.0, 0.0, 0.0), prev, sc)
