@@ -194,7 +194,7 @@ def main(argv=None):
             if args.resume and bag.exists():
                 bag = pathlib.Path(args.bags_dir) / f'{run}-resumed-{int(time.time())}'
             graph.start('record', 'sct_learner', 'record', '--ros-args',
-                        '-p', f'output:={bag}')
+                        '-p', f'output:={bag}', '-p', f'condition:={args.condition}')
             subscribed.append('/sct/status')
         wait_ready(graph, ['/sct/reset_episode', '/robot/reset'], subscribed,
                    args.ready_timeout)
