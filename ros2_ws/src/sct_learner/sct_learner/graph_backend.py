@@ -15,16 +15,18 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sct_msgs.msg import EpisodeOutcome, RobotState, SctAction, SctStatus
 from sct_msgs.srv import ResetEpisode
+from sct_core.rewards import Outcome
 
 from sct_learner.envs import Transition
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
-OUTCOME_NAMES = {
-    EpisodeOutcome.OUTCOME_NONE: 'none', EpisodeOutcome.OUTCOME_SUCCESS: 'success',
-    EpisodeOutcome.OUTCOME_SPILL: 'spill', EpisodeOutcome.OUTCOME_COLLISION: 'collision',
-    EpisodeOutcome.OUTCOME_TIMEOUT: 'timeout', EpisodeOutcome.OUTCOME_FAILURE: 'failure',
-    EpisodeOutcome.OUTCOME_ABORTED: 'aborted'}
+def outcome_name(code: int) -> str:
+    """'success', 'spill', ... for an EpisodeOutcome.OUTCOME_* value ('aborted' if unknown)."""
+    return Outcome(code).name.lower() if code in _CODES else 'aborted'
+
+
+_CODES = frozenset(int(o) for o in Outcome)
 
 
 class GraphError(RuntimeError):
@@ -35,7 +37,7 @@ def transition_from_status(msg: SctStatus) -> Transition:
     return Transition(observation=np.asarray(msg.observation, dtype=np.float32),
                       reward=float(msg.reward), terminated=bool(msg.terminated),
                       truncated=bool(msg.truncated),
-                      outcome=OUTCOME_NAMES.get(msg.outcome, 'aborted'), state=msg.state,
+                      outcome=outcome_name(msg.outcome), state=msg.state,
                       transition_distance=float(msg.transition_distance),
                       reward_terms=dict(zip(msg.reward_term_names, msg.reward_terms)),
                       constraints_acted=tuple(msg.constraints_acted))
@@ -199,13 +201,13 @@ class GraphBackend:
         judged outcome, and a judged success, spill or failure is a terminal event (SAC does
         not bootstrap through it).
         """
-        from sct_core.rewards import TERMINAL, Outcome
-        outcome = Outcome(outcome_code) if outcome_code in iter(Outcome) else Outcome.FAILURE
+        from sct_core.rewards import TERMINAL
+        outcome = Outcome(outcome_code) if outcome_code in _CODES else Outcome.FAILURE
         old = t.reward_terms.get('terminal', 0.0)
         new = float(self.terminal.value(outcome))
         t.reward = t.reward - old + new
         t.reward_terms = dict(t.reward_terms, terminal=new)
-        t.outcome = OUTCOME_NAMES.get(int(outcome), 'failure')
+        t.outcome = outcome_name(int(outcome))
         if outcome in TERMINAL:
             t.terminated, t.truncated = True, False
         return t
