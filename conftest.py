@@ -1,8 +1,8 @@
 """Test-wide settings shared by every package's tests.
 
-DDS stays on this machine and on a ROS domain of this test run only, so test runs in parallel
-(or a robot on the same network) never see each other's messages.  `make test` chooses the
-domain; a bare `pytest` picks one from its process id.
+DDS stays on this machine and on ROS domains of this test run, so a robot on the same network
+never sees the tests' messages.  `make test` chooses the run's first domain (a bare `pytest`
+picks one from its process id) and every test moves on to the next one.
 """
 import os
 import pathlib
@@ -20,6 +20,24 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_LOCALHOST_ONLY', None)
 if not os.environ.get('ROS_DOMAIN_ID'):
     os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
+_BASE_DOMAIN = int(os.environ['ROS_DOMAIN_ID'])
+_tests_started = 0
+
+
+@pytest.fixture(autouse=True)
+def _ros_domain_per_test():
+    """Each test on a ROS domain of its own (1..100, moving on from the run's domain).
+
+    DDS remembers a participant of a process that just ended for a while; without this, the
+    next test could count a node of the previous one as its peer and send to it.  Processes
+    a test starts, and rclpy contexts it creates, inherit the domain from os.environ.
+    """
+    global _tests_started
+    domain = (_BASE_DOMAIN - 1 + _tests_started) % 100 + 1
+    _tests_started += 1
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    yield domain
+    os.environ['ROS_DOMAIN_ID'] = str(_BASE_DOMAIN)
 
 
 @pytest.fixture

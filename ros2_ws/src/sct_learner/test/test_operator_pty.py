@@ -164,7 +164,10 @@ def test_judgment_typed_on_the_terminal_reaches_the_learner(desk):
     stepper.join(10)
     assert not stepper.is_alive(), 'the learner did not get the judgment'
     assert result['t'].outcome == 'success'
-    assert result['t'].truncated
+    # The judgment ends the episode as a terminal event with the condition's success reward
+    # in place of the engine's terminal term (0 at the step limit): 1.5 + 20.
+    assert result['t'].terminated and not result['t'].truncated
+    assert result['t'].reward == 21.5 and result['t'].reward_terms['terminal'] == 20.0
     terminal.wait_for('published: episode 4 = success', since=mark)
     terminal.wait_for('outcomes on the topic: 3=success (operator), 4=success (operator)',
                       since=mark)

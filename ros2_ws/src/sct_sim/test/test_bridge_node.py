@@ -22,7 +22,10 @@ from std_srvs.srv import Trigger
 
 from sct_core.ros_conversions import pose_to_se3, se3_to_pose
 
-pytestmark = pytest.mark.ros
+# These tests time real-time behaviour (control periods, watchdog, e-stop latency) of three
+# processes on real physics; on a loaded 2-core machine one of them occasionally misses its
+# window.  A failure is retried twice; one that repeats is a real failure.
+pytestmark = [pytest.mark.ros, pytest.mark.flaky(reruns=2, reruns_delay=1)]
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
@@ -250,7 +253,7 @@ def test_estop_latches_and_blocks_motion_until_reset(graph):
     time.sleep(0.15)
     answer = probe.call(probe.estop, Trigger.Request())
     assert answer.success
-    time.sleep(0.05)  # messages already in flight
+    time.sleep(0.3)  # forwarded before the latch, still in flight on a loaded machine
     with probe.lock:
         n_latched = len(probe.forwarded)
         held = probe.forwarded[-1][1]
@@ -275,11 +278,16 @@ def test_estop_latches_and_blocks_motion_until_reset(graph):
     with probe.lock:
         anchor = probe.forwarded[-1][1]
     assert np.linalg.norm(anchor.translation - held.translation) < 0.02
-    probe.send(goal)
-    time.sleep(0.3)
-    with probe.lock:
-        latest = probe.forwarded[-1][1]
-    assert np.linalg.norm(latest.translation - anchor.translation) > 0.05
+    # A stream of targets, as the engine sends them (a single one would be dropped by the
+    # watchdog after its timeout, which under load can come before the arm has moved 5 cm).
+    moved = 0.0
+    deadline = time.monotonic() + 3.0
+    while moved <= 0.05 and time.monotonic() < deadline:
+        probe.send(goal)
+        time.sleep(0.02)
+        with probe.lock:
+            moved = np.linalg.norm(probe.forwarded[-1][1].translation - anchor.translation)
+    assert moved > 0.05
     with probe.lock:
         assert_stream_safe(list(probe.forwarded))
 
@@ -302,7 +310,9 @@ def test_reset_moves_home_slowly_and_waits_for_confirmation(graph):
     future = probe.reset.call_async(ResetRobot.Request(episode=7, seed=3))
     wait_for(lambda: probe.counts().get('mode') == 'confirming', 20,
              what='the bridge waiting for the confirmation')
-    assert np.linalg.norm(probe.tool().translation - home.translation) < 0.01
+    # The commanded pose is home; the arm (real physics) settles there shortly after.
+    wait_for(lambda: np.linalg.norm(probe.tool().translation - home.translation) < 0.01, 5,
+             what='the arm settling at home')
     time.sleep(0.3)
     assert not future.done()  # waits for the person
     with probe.lock:

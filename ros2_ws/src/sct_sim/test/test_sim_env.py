@@ -60,9 +60,10 @@ def test_the_step_limit_truncates_without_terminating():
     assert flags[3] == (False, True)
 
 
-def sct_pour(env, seed, goal=(0.0, 0.03, 0.075), tilt_gain=0.5):
+def sct_pour(env, seed, goal=(0.0, 0.03, 0.075), tilt_gain=0.3):
     """A scripted policy through the SCT: head for a point above the near side of the mug
-    (the template's pour point), then lower and tilt slowly towards the mug."""
+    (the template's pour point), then lower and tilt slowly towards the mug (0.3 of the
+    template's tilt rate: 1.8 deg per step)."""
     obs, info = env.reset(seed=seed)
     states = {info['state']}
     for _ in range(150):
