@@ -97,11 +97,23 @@ def test_sim_killed_mid_episode_gives_a_clear_error(ros_node, tmp_path):
             '-p', 'sac.buffer_size:=20000', '-p', 'step_timeout:=3.0', '-p', 'tensorboard:=false']
     log = open(tmp_path / 'train.log', 'w+')
     proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, text=True)
+    from rclpy.executors import SingleThreadedExecutor
+    from sct_msgs.msg import SctStatus
+    ctx = Context()
+    rclpy.init(context=ctx)
+    watcher = rclpy.create_node('kill_watcher', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(watcher)
+    seen = []
+    watcher.create_subscription(SctStatus, '/sct/status', lambda m: seen.append((m.episode, m.step)),
+                                50)
+    episodes = tmp_path / 'runs' / 'killed' / 'episodes.jsonl'
     try:
-        # Kill the sim once training is under way (the first episode has been logged).
-        episodes = tmp_path / 'runs' / 'killed' / 'episodes.jsonl'
-        wait_for(lambda: episodes.exists() and episodes.read_text().count('\n') >= 1, 240,
-                 what='the first logged episode')
+        # Kill the sim in the middle of the second episode (the first one has been logged).
+        deadline = time.monotonic() + 240
+        while not any(e >= 2 and k >= 5 for e, k in seen) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert episodes.read_text().count('\n') >= 1, 'no episode logged before the kill'
         sim.proc.send_signal(signal.SIGKILL)
         t0 = time.monotonic()
         code = proc.wait(timeout=60)
@@ -109,6 +121,9 @@ def test_sim_killed_mid_episode_gives_a_clear_error(ros_node, tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+        executor.shutdown()
+        watcher.destroy_node()
+        rclpy.shutdown(context=ctx)
     log.seek(0)
     out = log.read()
     assert code == 3, out
