@@ -9,74 +9,21 @@
 """
 import json
 import os
-import re
 import signal
 import subprocess
-import threading
 import time
 
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rlsct_testing import NodeProcess, executable, wait_for
+from rlsct_testing import NodeProcess, Terminal, executable, wait_for
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.ros
 
-ANSI = re.compile(r'\x1b\[[0-9;?]*[A-Za-z]')
 MAX_STEPS = 5
 JUDGMENTS = (('s', 'success'), ('p', 'spill'), ('f', 'failure'))
-
-
-class Terminal:
-    """A process on a pseudo-terminal: keys in, the screen out (escape codes removed)."""
-
-    def __init__(self, argv):
-        master, slave = os.openpty()
-        self.master = master
-        self.proc = subprocess.Popen(argv, stdin=slave, stdout=slave, stderr=slave,
-                                     start_new_session=True, env=dict(os.environ))
-        os.close(slave)
-        self.lock = threading.Lock()
-        self.raw = ''
-        threading.Thread(target=self._pump, daemon=True).start()
-
-    def _pump(self):
-        while True:
-            try:
-                data = os.read(self.master, 4096)
-            except OSError:
-                return
-            if not data:
-                return
-            with self.lock:
-                self.raw += data.decode(errors='replace')
-
-    def mark(self):
-        with self.lock:
-            return len(self.raw)
-
-    def text(self, since=0):
-        with self.lock:
-            return ANSI.sub('', self.raw[since:])
-
-    def wait_for(self, text, timeout, since=0):
-        wait_for(lambda: text in self.text(since), timeout,
-                 what=f'{text!r} on the operator screen; last screen:\n{self.text()[-1200:]}')
-
-    def type(self, keys):
-        os.write(self.master, keys.encode())
-
-    def stop(self):
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(5)
-        os.close(self.master)
 
 
 @pytest.fixture

@@ -5,12 +5,16 @@ Imported by the root conftest.py (which puts tools/ on sys.path), and by tests a
 """
 import os
 import pathlib
+import re
 import signal
 import subprocess
+import threading
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 INSTALL = ROOT / 'ros2_ws' / 'install'
+# ANSI escape sequences (cursor moves, colours) that a terminal UI draws with.
+ANSI = re.compile(r'\x1b\[[0-9;?]*[A-Za-z]')
 
 
 class NodeProcess:
@@ -60,3 +64,55 @@ def wait_for(predicate, timeout, interval=0.05, what='condition'):
             return
         time.sleep(interval)
     raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+
+
+class Terminal:
+    """A process on a pseudo-terminal: type keys, read what it draws (escape codes removed)."""
+
+    def __init__(self, argv):
+        master, slave = os.openpty()
+        self.master = master
+        self.proc = subprocess.Popen(argv, stdin=slave, stdout=slave, stderr=slave,
+                                     start_new_session=True, env=dict(os.environ))
+        os.close(slave)
+        self.lock = threading.Lock()
+        self.raw = ''
+        self.thread = threading.Thread(target=self._pump, daemon=True)
+        self.thread.start()
+
+    def _pump(self):
+        while True:
+            try:
+                data = os.read(self.master, 4096)
+            except OSError:
+                return
+            if not data:
+                return
+            with self.lock:
+                self.raw += data.decode(errors='replace')
+
+    def text(self, since=0):
+        with self.lock:
+            return ANSI.sub('', self.raw[since:])
+
+    def mark(self):
+        with self.lock:
+            return len(self.raw)
+
+    def wait_for(self, text, timeout=20.0, since=0):
+        wait_for(lambda: text in self.text(since), timeout,
+                 what=f'{text!r} on the screen; it shows:\n{self.text(since)[-1500:]}')
+
+    def type(self, keys):
+        os.write(self.master, keys.encode())
+
+    def stop(self):
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        os.close(self.master)
+        return self.proc.returncode

@@ -153,6 +153,9 @@ def parse_args(argv):
     p.add_argument('--resume', metavar='RUN', help='continue run RUN')
     p.add_argument('--no-record', action='store_true', help='do not record a bag')
     p.add_argument('--sim-mode', default='lockstep', choices=('lockstep', 'realtime'))
+    p.add_argument('--feedback', default='sim', choices=('sim', 'operator'),
+                   help="who judges episodes; 'operator' turns the sim's judge off and the "
+                        "learner waits for `ros2 run sct_learner operator` (another terminal)")
     p.add_argument('--ready-timeout', type=float, default=60.0)
     p.add_argument('train_args', nargs=argparse.REMAINDER,
                    help='-- followed by arguments for train')
@@ -187,7 +190,8 @@ def main(argv=None):
         graph.start('engine', 'sct_core', 'sct_engine', '--ros-args',
                     '-p', f'template:={template}', '-p', f'condition:={args.condition}')
         graph.start('sim', 'sct_sim', 'sim', '--ros-args', '-p', f'mode:={args.sim_mode}',
-                    '-p', f'seed:={args.seed}')
+                    '-p', f'seed:={args.seed}',
+                    '-p', f'judge:={str(args.feedback == "sim").lower()}')
         subscribed = ['/robot/target_pose', '/sct/action']
         if not args.no_record:
             bag = pathlib.Path(args.bags_dir) / run
@@ -201,7 +205,10 @@ def main(argv=None):
         print('bringup: engine, sim' + ('' if args.no_record else ', recorder') +
               ' ready; starting train', flush=True)
         train_args = ['--condition', args.condition, '--seed', str(args.seed),
-                      '--runs-dir', args.runs_dir]
+                      '--runs-dir', args.runs_dir, '--feedback', args.feedback]
+        if args.feedback == 'operator':
+            print('bringup: episodes are judged by a person: run `ros2 run sct_learner '
+                  'operator` in another terminal', flush=True)
         train_args += ['--resume', run] if args.resume else ['--run', run]
         learner = graph.start('train', 'sct_learner', 'train', *train_args, *train_extra,
                               stream=False)

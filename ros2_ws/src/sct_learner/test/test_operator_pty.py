@@ -4,9 +4,6 @@ The test process holds the learner side (sct_learner.graph_backend.GraphBackend 
 feedback='operator') and a stand-in for sct_engine that ends every episode after one step; the
 operator runs as its own process on a pty, and keys are typed into it as a person would.
 """
-import os
-import re
-import signal
 import subprocess
 import threading
 import time
@@ -16,7 +13,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rlsct_testing import executable, wait_for
+from rlsct_testing import Terminal, executable, wait_for
 from sct_msgs.msg import EpisodeOutcome, SctAction, SctStatus
 from sct_msgs.srv import ResetEpisode
 
@@ -26,59 +23,6 @@ pytestmark = pytest.mark.ros
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
-ANSI = re.compile(r'\x1b\[[0-9;?]*[A-Za-z]')
-
-
-class Terminal:
-    """A process on a pseudo-terminal: type keys, read what it draws (escape codes removed)."""
-
-    def __init__(self, argv):
-        master, slave = os.openpty()
-        self.master = master
-        self.proc = subprocess.Popen(argv, stdin=slave, stdout=slave, stderr=slave,
-                                     start_new_session=True, env=dict(os.environ))
-        os.close(slave)
-        self.lock = threading.Lock()
-        self.raw = ''
-        self.thread = threading.Thread(target=self._pump, daemon=True)
-        self.thread.start()
-
-    def _pump(self):
-        while True:
-            try:
-                data = os.read(self.master, 4096)
-            except OSError:
-                return
-            if not data:
-                return
-            with self.lock:
-                self.raw += data.decode(errors='replace')
-
-    def text(self, since=0):
-        with self.lock:
-            return ANSI.sub('', self.raw[since:])
-
-    def mark(self):
-        with self.lock:
-            return len(self.raw)
-
-    def wait_for(self, text, timeout=20.0, since=0):
-        wait_for(lambda: text in self.text(since), timeout, what=f'{text!r} on the operator '
-                 f'screen; it shows:\n{self.text(since)[-1500:]}')
-
-    def type(self, keys):
-        os.write(self.master, keys.encode())
-
-    def stop(self):
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(5)
-        os.close(self.master)
-        return self.proc.returncode
 
 
 class EngineStandIn:
