@@ -55,6 +55,7 @@ def main():
         node = rclpy.create_node('bench_graph_learner')
         env = SctGymEnv(GraphBackend(node, 3), scene_seed=lambda e: e)
         over_graph = train_steps(env, args.steps, args.learning_starts, args.seed)
+        env.close()
         node.destroy_node()
         rclpy.try_shutdown()
     finally:
