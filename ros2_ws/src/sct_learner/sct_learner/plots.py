@@ -15,7 +15,10 @@ RATES = ('success', 'spill', 'collision')
 
 
 def rolling_rate(flags: Sequence[bool], window: int) -> np.ndarray:
-    """Rate of True over the last ``window`` episodes at each episode (shorter at the start)."""
+    """Rate of True (or mean of the values) over the last ``window`` episodes at each episode
+    (fewer at the start)."""
+    if window < 1:
+        raise ValueError(f'window must be >= 1, got {window!r}')
     flags = np.asarray(flags, dtype=float)
     if flags.size == 0:
         return flags

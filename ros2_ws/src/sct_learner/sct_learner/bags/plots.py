@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..plots import rolling_rate
 from .episodes import EpisodeRecord
 
 METRICS = ('success', 'spill', 'collision', 'return')
@@ -31,17 +32,8 @@ def metric_series(records: Sequence[EpisodeRecord], metric: str) -> np.ndarray:
     raise ValueError(f'unknown metric {metric!r}; expected one of {METRICS}')
 
 
-def trailing_mean(values: np.ndarray, window: int) -> np.ndarray:
-    """Mean over the last `window` values at each index (fewer at the start)."""
-    if window < 1:
-        raise ValueError(f'window must be >= 1, got {window!r}')
-    values = np.asarray(values, dtype=float)
-    if values.size == 0:
-        return values
-    csum = np.concatenate(([0.0], np.cumsum(values)))
-    idx = np.arange(1, values.size + 1)
-    lo = np.maximum(0, idx - window)
-    return (csum[idx] - csum[lo]) / (idx - lo)
+# Mean over the last `window` values at each index: the learner's windowed rate.
+trailing_mean = rolling_rate
 
 
 def group_curve(runs: Sequence[Sequence[EpisodeRecord]], metric: str,
