@@ -30,7 +30,6 @@ import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
@@ -131,15 +130,12 @@ class SctEngineNode(Node):
         self.messages_dropped = 0
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        io = MutuallyExclusiveCallbackGroup()
         self._target_pub = self.create_publisher(PoseStamped, '/robot/target_pose', qos)
         self._status_pub = self.create_publisher(SctStatus, '/sct/status', qos)
-        self.create_subscription(SctAction, '/sct/action', self._on_action, qos,
-                                 callback_group=io)
-        self.create_subscription(RobotState, '/robot/state', self._on_state, qos,
-                                 callback_group=io)
+        self.create_subscription(SctAction, '/sct/action', self._on_action, qos)
+        self.create_subscription(RobotState, '/robot/state', self._on_state, qos)
         # Watches a pending step (step_period, response_timeout); runs only while one is.
-        self._timer = self.create_timer(0.01, self._on_timer, callback_group=io,
+        self._timer = self.create_timer(0.01, self._on_timer,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._timer.cancel()
 
