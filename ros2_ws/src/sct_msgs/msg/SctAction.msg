@@ -8,3 +8,8 @@ uint32 episode
 uint32 step
 # Raw policy action, one entry per input of the template (3 for pouring, 6 for none), in [-1, 1].
 float64[] action
+# Who chose the action: the policy, or a person at the input device (teleop, a demonstration or
+# an intervention).  The engine treats both alike; learner, bags and analysis tell them apart.
+uint8 SOURCE_POLICY=0
+uint8 SOURCE_PERSON=1
+uint8 source
