@@ -13,6 +13,7 @@ import yaml
 
 CONDITIONS = ('sct-shaped', 'sct-sparse', 'shaped', 'sparse')
 FEEDBACK = ('sim', 'operator')
+TELEOP = ('off', 'interventions', 'demos')
 
 
 @dataclasses.dataclass
@@ -43,6 +44,24 @@ class SacConfig:
     """Entropy coefficient: 'auto' (learned, SB3's default) or a number as a string."""
     device: str = 'cpu'
     """Torch device for the networks."""
+    person_fraction: float = 0.5
+    """Share of each minibatch drawn from the transitions a person drove (demonstrations and
+    interventions) while the buffer holds any, as HIL-SERL does; the rest uniformly from the
+    whole buffer.  No effect on a run without them."""
+    demo_learning_starts: int = 0
+    """learning_starts of a run whose buffer starts with demonstrations: the random warm-up
+    is there to fill an empty buffer, and the demonstrations have filled it."""
+    bc_steps: int = 1000
+    """Gradient steps fitting the policy to the demonstrations (the log-likelihood of their
+    actions, minibatches of batch_size) before learning starts; 0: none."""
+    demo_ent_coef: float = 0.1
+    """Initial entropy coefficient of a run that starts from demonstrations (with ent_coef
+    'auto'; 0: SB3's initial 1.0).  The policy fitted to the demonstrations is far narrower than
+    a fresh one, and at 1.0 the entropy term outweighs the per-step rewards (|a^T a| <= 3) and
+    blurs it into a random policy before the critics have learned anything."""
+    critic_warmup_steps: int = 2000
+    """SAC updates on the demonstrations with the policy held, after the behaviour cloning and
+    before learning starts (the critics learn the demonstrated policy's value); 0: none."""
     torch_threads: int = 1
     """CPU threads of torch.  One is fastest for these small networks: more threads spin
     against the sim and the other nodes for the same cores (measured 15x slower with 2)."""
@@ -92,6 +111,11 @@ class TrainConfig:
     """Seconds to wait for an operator's judgment; 0 = wait for ever (reminding the operator)."""
     feedback: str = 'sim'
     """Who judges episodes: 'sim' (automatic judge) or 'operator' (a person, topic-based)."""
+    teleop: str = 'off'
+    """A person at `ros2 run sct_learner teleop`: 'off'; 'interventions' (the person may take
+    over from the policy at any step and hand back; those steps are the person's in the
+    buffer and the log); 'demos' (the person drives every step and nothing is learned: a
+    demonstration recording, kept in the run's bag)."""
     tensorboard: bool = True
     """Write TensorBoard logs under the run folder."""
     progress: bool = True
@@ -102,6 +126,8 @@ class TrainConfig:
             raise ValueError(f'condition {self.condition!r} is not one of {", ".join(CONDITIONS)}')
         if self.feedback not in FEEDBACK:
             raise ValueError(f'feedback {self.feedback!r} is not one of {", ".join(FEEDBACK)}')
+        if self.teleop not in TELEOP:
+            raise ValueError(f'teleop {self.teleop!r} is not one of {", ".join(TELEOP)}')
         for name in ('episodes', 'stop_window'):
             if getattr(self, name) < 1:
                 raise ValueError(f'{name} must be at least 1, got {getattr(self, name)}')

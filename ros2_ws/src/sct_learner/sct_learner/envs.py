@@ -50,9 +50,18 @@ class Backend(Protocol):
 
     def reset(self, episode: int, seed: Optional[int]) -> Transition: ...
 
-    def step(self, episode: int, step: int, action: np.ndarray) -> Transition: ...
+    def step(self, episode: int, step: int, action: np.ndarray,
+             person: bool = False) -> Transition: ...
 
     def close(self) -> None: ...
+
+
+class Person(Protocol):
+    """A person who may drive instead of the policy (sct_learner.teleop): ``command`` gives
+    the person's command for the step about to run, or None while the policy drives."""
+
+    def command(self, episode: int, step: int, observation: np.ndarray,
+                state: str) -> Optional[np.ndarray]: ...
 
 
 class SctGymEnv(gym.Env):
@@ -64,14 +73,23 @@ class SctGymEnv(gym.Env):
     and ``on_episode_end(summary)`` is called; when it returns False the run is over, and the
     reset that SB3 makes right after every episode does not start another one on the robot
     (it returns the last observation; ``finished`` is then True).
+
+    With a ``person`` (interventions), each step first asks the person: a command replaces
+    the policy's action, is sent to the robot marked as the person's, and the step's info
+    carries ``executed_action`` and ``person`` = True, so the replay buffer stores what was
+    executed and who chose it; the summary counts these steps (``intervention_steps``).
     """
 
     metadata = {'render_modes': []}
 
     def __init__(self, backend: Backend, first_episode: int = 1,
                  scene_seed: Optional[Callable[[int], int]] = None,
-                 on_episode_end: Optional[Callable[[dict], bool]] = None):
+                 on_episode_end: Optional[Callable[[dict], bool]] = None,
+                 person: Optional[Person] = None):
         super().__init__()
+        self.person = person
+        self._state = ''
+        self._person_steps = 0
         self.backend = backend
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(backend.n_inputs,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
@@ -99,27 +117,41 @@ class SctGymEnv(gym.Env):
         self._step, self._return = 0, 0.0
         self._states = {first.state: 0} if first.state else {}
         self._constraints = {}
+        self._person_steps = 0
+        self._state = first.state
         self._last_obs = self._obs(first)
         return self._last_obs, {'episode_id': self.episode, 'state': first.state}
 
     def step(self, action):
         if self.episode is None:
             raise RuntimeError('step() before reset()')
-        t = self.backend.step(self.episode, self._step, np.asarray(action, dtype=np.float64))
+        command = None if self.person is None else self.person.command(
+            self.episode, self._step, self._last_obs, self._state)
+        by_person = command is not None
+        if by_person:
+            action = np.clip(np.asarray(command, dtype=np.float64).ravel(), -1.0, 1.0)
+            self._person_steps += 1
+        t = self.backend.step(self.episode, self._step, np.asarray(action, dtype=np.float64),
+                              person=by_person)
+        self._state = t.state
         self._step += 1
         self._return += t.reward
         self._states[t.state] = self._states.get(t.state, 0) + 1
         for name in t.constraints_acted:
             self._constraints[name] = self._constraints.get(name, 0) + 1
         info = {'episode_id': self.episode, 'state': t.state, 'outcome': t.outcome,
-                'reward_terms': dict(t.reward_terms), 'distance': t.transition_distance}
+                'reward_terms': dict(t.reward_terms), 'distance': t.transition_distance,
+                'person': by_person}
+        if by_person:
+            info['executed_action'] = np.asarray(action, dtype=np.float32)
         obs = self._obs(t)
         if t.terminated or t.truncated:
             summary = {
                 'episode': self.episode, 'outcome': t.outcome if t.outcome != 'none' else 'aborted',
                 'return': self._return, 'length': self._step,
                 'spill': t.outcome == 'spill', 'collision': t.outcome == 'collision',
-                'steps_in_state': dict(self._states), 'constraint_counts': dict(self._constraints)}
+                'steps_in_state': dict(self._states), 'constraint_counts': dict(self._constraints),
+                'intervention_steps': self._person_steps}
             if t.detail:
                 summary['detail'] = t.detail
             if t.balls:
@@ -128,7 +160,7 @@ class SctGymEnv(gym.Env):
             # The episode's last transition, for a hook that must store it before the learner
             # does (sct_learner.training); not part of the summary kept in info.
             transition = (self._last_obs, np.asarray(action, dtype=np.float32), float(t.reward),
-                          obs, bool(t.terminated), bool(t.truncated))
+                          obs, bool(t.terminated), bool(t.truncated), by_person)
             if self.on_episode_end is not None and not self.on_episode_end(
                     dict(summary, transition=transition)):
                 self.finished = True
@@ -185,12 +217,16 @@ class InProcessBackend:
         rt = self._roundtrip
         return rt(sim_obs.tool_pose), {k: rt(v) for k, v in sim_obs.scene.items()}
 
+    def measured(self):
+        """(tool pose, scene frames) of the latest measurement, as the engine used them."""
+        return self._measured(self._obs)
+
     def reset(self, episode, seed):
         self._obs = self.sim.reset(seed=seed)
         tool, scene = self._measured(self._obs)
         return transition_from_evaluation(self.engine.reset(tool, scene), reward=0.0)
 
-    def step(self, episode, step, action):
+    def step(self, episode, step, action, person=False):
         tool, scene = self._measured(self._obs)
         plan = self.engine.plan(action, tool, scene)
         self._obs = self.sim.step(self._roundtrip(plan.target))

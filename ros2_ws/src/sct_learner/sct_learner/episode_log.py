@@ -1,7 +1,8 @@
 """Per-episode log of a training run: one JSON object per line, flushed and synced per episode.
 
 Keys of every record: episode, outcome, return, length, spill, collision, wall_time (seconds
-since the run started, summed over resumed sessions), steps_total, and optional extras.  The log
+since the run started, summed over resumed sessions), steps_total, intervention_steps (steps a
+person drove), and optional extras.  The log
 is the run's record of truth: a resumed run continues its episode numbering from it and never
 rewrites a complete line.  A line cut short by a crash is the only thing dropped on resume, and
 it is reported.
@@ -34,13 +35,17 @@ class EpisodeRecord:
     """Seconds since the run started when the episode ended."""
     steps_total: int = 0
     """Environment steps of the run up to and including this episode."""
+    intervention_steps: int = 0
+    """Steps of this episode a person drove instead of the policy (teleop interventions; all
+    of them for an episode recorded as a demonstration)."""
     extra: dict = dataclasses.field(default_factory=dict)
     """Further per-episode figures (SCT states visited, constraint counts, judge source...)."""
 
     def to_json(self) -> str:
         data = {'episode': self.episode, 'outcome': self.outcome, 'return': self.ret,
                 'length': self.length, 'spill': self.spill, 'collision': self.collision,
-                'wall_time': round(self.wall_time, 3), 'steps_total': self.steps_total}
+                'wall_time': round(self.wall_time, 3), 'steps_total': self.steps_total,
+                'intervention_steps': self.intervention_steps}
         data.update(self.extra)
         return json.dumps(data, sort_keys=False)
 
@@ -51,9 +56,11 @@ class EpisodeRecord:
                                          'wall_time')}
         ret = data.pop('return')
         steps_total = data.pop('steps_total', 0)
+        intervention_steps = data.pop('intervention_steps', 0)
         if base['outcome'] not in OUTCOMES:
             raise ValueError(f'outcome {base["outcome"]!r} is not one of {OUTCOMES}')
-        return cls(ret=ret, steps_total=steps_total, extra=data, **base)
+        return cls(ret=ret, steps_total=steps_total, intervention_steps=intervention_steps,
+                   extra=data, **base)
 
 
 class EpisodeLog:

@@ -56,6 +56,11 @@ def parse_args(argv):
                    help='also run N episodes per seed of a uniformly random policy through the '
                         'same task (no learning), the reference every learning result is '
                         'compared with; reported as "random_policy"')
+    p.add_argument('--demos', type=int, default=0, metavar='N',
+                   help='fill each run\'s replay buffer with N episodes of the scripted '
+                        'stand-in for a person (the sim\'s scripted pour as 3-D SCT commands) '
+                        'through the same template before learning starts (SCT conditions, '
+                        'in process)')
     p.add_argument('--resume', action='store_true',
                    help='accepted for compatibility: unfinished runs in --out always resume')
     p.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
@@ -84,12 +89,19 @@ def parse_args(argv):
             args.variant[f'{kind}_parameters'] = values
     if args.template:
         args.variant['template'] = args.template
+    if args.demos < 0:
+        p.error(f'--demos must be 0 or more, got {args.demos}')
+    if args.demos:
+        args.variant['demos'] = args.demos
     if args.variant and args.backend != 'inprocess':
-        p.error('--template and the --*-param options need --backend inprocess')
+        p.error('--template, --demos and the --*-param options need --backend inprocess')
     args.conditions = [c.strip() for c in args.conditions.split(',') if c.strip()]
     bad = [c for c in args.conditions if c not in CONDITIONS]
     if bad:
         p.error(f'unknown condition(s) {", ".join(bad)}; choose from {", ".join(CONDITIONS)}')
+    if args.demos and not all(c.startswith('sct-') for c in args.conditions):
+        p.error(f'--demos drives the pouring template: conditions '
+                f'{", ".join(c for c in args.conditions if not c.startswith("sct-"))} have none')
     def seed_list(text, option):
         try:
             return [int(s) for s in text.split(',') if s.strip()]
@@ -111,9 +123,15 @@ def run_inprocess(cfg: TrainConfig, sac: SacConfig, resume: bool, variant=None):
     from sct_learner.envs import SctGymEnv
     from sct_learner.training import train
 
+    demos = None
+    if (variant or {}).get('demos'):
+        from sct_learner.demos import scripted_demo_set
+        demos = scripted_demo_set(variant_backend(cfg.condition, variant), cfg.seed,
+                                  int(variant['demos']))
+
     def make_env(first):
         return SctGymEnv(variant_backend(cfg.condition, variant), first_episode=first)
-    return train(make_env, cfg, sac, resume=resume).run_dir
+    return train(make_env, cfg, sac, resume=resume, demos=demos).run_dir
 
 
 def variant_backend(condition, variant=None):

@@ -7,6 +7,7 @@ A run folder ``runs/<run>/`` holds
   config.yaml          the train and sac settings of the run
   checkpoints/         model.zip, replay_buffer.pkl and checkpoint.json of the latest checkpoint
   tensorboard/         TensorBoard event files
+  demos.json           the demonstrations the buffer was filled with before learning, if any
   model.zip            the final model
   learning_curves.png  success, spill and collision rate against episodes
   logs/                each node's console output when `bringup` started the run
@@ -23,6 +24,7 @@ from typing import Callable, Optional
 import numpy as np
 import yaml
 from stable_baselines3 import SAC
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sct_learner import graph
@@ -127,6 +129,70 @@ class Run:
                 lambda p: p.write_text(json.dumps(info, indent=1)))
 
 
+def episode_record(s: dict, cfg: TrainConfig, log: EpisodeLog, wall_time: float) -> EpisodeRecord:
+    """The log record of an episode from SctGymEnv's summary `s`."""
+    return EpisodeRecord(
+        episode=s['episode'], outcome=s['outcome'], ret=float(s['return']),
+        length=int(s['length']), spill=bool(s['spill']), collision=bool(s['collision']),
+        wall_time=wall_time, steps_total=log.steps_total + int(s['length']),
+        intervention_steps=int(s.get('intervention_steps', 0)),
+        extra={'steps_in_state': s.get('steps_in_state', {}),
+               'constraint_counts': s.get('constraint_counts', {}),
+               'judge': s.get('judge', 'sim' if cfg.feedback == 'sim' else 'operator'),
+               **{k: s[k] for k in ('detail', 'balls') if k in s}})
+
+
+class MarkedReplayBuffer(ReplayBuffer):
+    """SB3's replay buffer, with who chose each stored action: ``person[i]`` is True for a
+    transition a person drove (a demonstration or an intervention step).
+
+    During an intervention the robot executes the person's command, not the policy's sample:
+    a step whose info carries ``executed_action`` (SctGymEnv) stores that action.
+
+    ``person_fraction`` of every minibatch is drawn from the person's transitions while there
+    are any (the rest uniformly from the whole buffer), as HIL-SERL samples its demonstration
+    and online buffers half and half: a few demonstrations would otherwise be a vanishing
+    share of the batches once the policy's own transitions pile up.
+    """
+
+    def __init__(self, *args, person_fraction: float = 0.0, **kwargs):
+        super().__init__(*args, **kwargs)
+        if not 0.0 <= person_fraction <= 1.0:
+            raise ValueError(f'person_fraction must be in [0, 1], got {person_fraction}')
+        self.person_fraction = float(person_fraction)
+        self.person = np.zeros(self.buffer_size, dtype=bool)
+        self._person_index = (None, None)   # ((pos, full), indices of the person's ones)
+
+    def sample(self, batch_size: int, env=None):
+        n = self.buffer_size if self.full else self.pos
+        k = int(round(self.person_fraction * batch_size))
+        if k == 0 or n == 0:
+            return super().sample(batch_size, env=env)
+        key = (self.pos, self.full)
+        if self._person_index[0] != key:   # the buffer changed (an add, or a rewind)
+            self._person_index = (key, np.flatnonzero(self.person[:n]))
+        people = self._person_index[1]
+        if len(people) == 0:
+            return super().sample(batch_size, env=env)
+        # SB3's own sampling draws from numpy's global generator, which SB3 seeds per run.
+        inds = np.concatenate([people[np.random.randint(0, len(people), size=k)],
+                               np.random.randint(0, n, size=batch_size - k)])
+        return self._get_samples(inds, env=env)
+
+    def add(self, obs, next_obs, action, reward, done, infos):
+        info = infos[0] if infos else {}
+        if 'executed_action' in info:
+            action = np.asarray(info['executed_action'], dtype=np.float32).reshape(
+                np.shape(action))
+        self.person[self.pos] = bool(info.get('person', False))
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def person_count(self) -> int:
+        """Stored transitions a person drove."""
+        n = self.buffer_size if self.full else self.pos
+        return int(self.person[:n].sum())
+
+
 class EpisodeCallback(BaseCallback):
     """Logs each finished episode, checkpoints, shows progress and applies the budget and stop rule.
 
@@ -188,12 +254,12 @@ class EpisodeCallback(BaseCallback):
     def store(self, transition):
         """Add one transition to the replay buffer as SB3 stores a final step (a single
         environment: the terminal observation as next observation, the time-out flag)."""
-        obs, action, reward, next_obs, terminated, truncated = transition
+        obs, action, reward, next_obs, terminated, truncated, person = transition
         done = terminated or truncated
         self.model.replay_buffer.add(
             np.asarray(obs)[None], np.asarray(next_obs)[None], np.asarray(action)[None],
             np.array([reward], dtype=np.float32), np.array([done]),
-            [{'TimeLimit.truncated': truncated and not terminated}])
+            [{'TimeLimit.truncated': truncated and not terminated, 'person': person}])
 
     def drop_unlogged(self):
         """Take the transitions of an episode cut short (not in the log) back out of the
@@ -219,15 +285,7 @@ class EpisodeCallback(BaseCallback):
 
     def _log_episode(self, s: dict) -> bool:
         cfg, log = self.cfg, self.run.log
-        record = EpisodeRecord(
-            episode=s['episode'], outcome=s['outcome'], ret=float(s['return']),
-            length=int(s['length']), spill=bool(s['spill']), collision=bool(s['collision']),
-            wall_time=self.wall_before + time.monotonic() - self.wall0,
-            steps_total=log.steps_total + int(s['length']),
-            extra={'steps_in_state': s.get('steps_in_state', {}),
-                   'constraint_counts': s.get('constraint_counts', {}),
-                   'judge': s.get('judge', 'sim' if cfg.feedback == 'sim' else 'operator'),
-                   **{k: s[k] for k in ('detail', 'balls') if k in s}})
+        record = episode_record(s, cfg, log, self.wall_before + time.monotonic() - self.wall0)
         done = len(log.records) + 1
         if cfg.checkpoint_every and done % cfg.checkpoint_every == 0:
             self.run.save_checkpoint(self.model, record)
@@ -268,6 +326,8 @@ def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
             model.load_replay_buffer(buffer)
     else:
         model = SAC('MlpPolicy', env, seed=run.train.seed, tensorboard_log=tb, verbose=0,
+                    replay_buffer_class=MarkedReplayBuffer,
+                    replay_buffer_kwargs={'person_fraction': run.sac.person_fraction},
                     **run.sac.sb3_kwargs(run.train.condition))
     # SB3's own logger set-up writes into a new SB3-<date> folder of the system's temporary
     # directory when TensorBoard is off; a run writes only into its own folder.
@@ -277,12 +337,103 @@ def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
     return model
 
 
+def add_demos(model: SAC, run: Run, transitions: list, sources: list) -> int:
+    """Start a new run from demonstrations: put their transitions in the buffer (marked as
+    the person's), fit the policy to their actions (``bc_steps``), and let the policy act and
+    learn after ``demo_learning_starts`` steps instead of ``learning_starts``.  demos.json in
+    the run folder says what was done."""
+    from sct_learner.demos import prefill
+    n = prefill(model.replay_buffer, transitions, person=True)
+    model.learning_starts = run.sac.demo_learning_starts
+    loss = behaviour_cloning(model, transitions, run.sac.bc_steps, run.sac.batch_size,
+                             run.train.seed)
+    if run.sac.demo_ent_coef > 0 and getattr(model, 'log_ent_coef', None) is not None:
+        import torch
+        with torch.no_grad():
+            model.log_ent_coef.fill_(float(np.log(run.sac.demo_ent_coef)))
+    critic_warmup(model, run.sac.critic_warmup_steps)
+    (run.dir / 'demos.json').write_text(json.dumps(
+        {'episodes': len(sources), 'transitions': n, 'learning_starts': model.learning_starts,
+         'bc_steps': run.sac.bc_steps, 'bc_final_loss': loss,
+         'critic_warmup_steps': run.sac.critic_warmup_steps,
+         'ent_coef_after_warmup': _ent_coef(model), 'sources': sources}, indent=1))
+    return n
+
+
+class _HeldOptimizer:
+    """Stands in for an optimizer whose parameters must not move: SB3's SAC.train steps it
+    (and sets its learning rate) like any other."""
+
+    param_groups: list = []
+
+    def zero_grad(self, set_to_none: bool = True):
+        pass
+
+    def step(self, closure=None):
+        pass
+
+
+def critic_warmup(model: SAC, steps: int):
+    """SAC's own updates on the buffer (the demonstrations) with the actor and the entropy
+    coefficient held: the critics learn the value of the demonstrated policy, so the first
+    online updates of the actor follow a critic that knows the demonstrations instead of an
+    untrained one."""
+    if steps <= 0:
+        return
+    actor_optimizer = model.actor.optimizer
+    ent_optimizer = getattr(model, 'ent_coef_optimizer', None)
+    model.actor.optimizer = _HeldOptimizer()
+    if ent_optimizer is not None:
+        model.ent_coef_optimizer = _HeldOptimizer()
+    try:
+        model.train(gradient_steps=steps, batch_size=model.batch_size)
+    finally:
+        model.actor.optimizer = actor_optimizer
+        actor_optimizer.zero_grad()
+        if ent_optimizer is not None:
+            model.ent_coef_optimizer = ent_optimizer
+            ent_optimizer.zero_grad()
+
+
+def _ent_coef(model: SAC) -> Optional[float]:
+    import torch
+    if getattr(model, 'log_ent_coef', None) is not None:
+        return float(torch.exp(model.log_ent_coef.detach()).item())
+    return None
+
+
+def behaviour_cloning(model: SAC, transitions: list, steps: int, batch_size: int,
+                      seed: int) -> Optional[float]:
+    """Fit SAC's actor to the demonstrated actions: `steps` Adam steps on the negative
+    log-likelihood of the actions under the squashed Gaussian policy; returns the last loss
+    (None for no step)."""
+    if steps <= 0 or not transitions:
+        return None
+    import torch
+    obs = torch.as_tensor(np.stack([t[0] for t in transitions]), device=model.device)
+    act = torch.as_tensor(np.stack([t[1] for t in transitions]), device=model.device)
+    actor = model.actor
+    rng = np.random.default_rng(seed)
+    loss = None
+    for _ in range(steps):
+        idx = torch.as_tensor(rng.integers(0, len(obs), size=min(batch_size, len(obs))))
+        mean, log_std, kwargs = actor.get_action_dist_params(obs[idx])
+        dist = actor.action_dist.proba_distribution(mean, log_std, **kwargs)
+        loss = -dist.log_prob(act[idx]).mean()
+        actor.optimizer.zero_grad()
+        loss.backward()
+        actor.optimizer.step()
+    return float(loss.detach())
+
+
 def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg: SacConfig,
-          resume: bool = False, on_episode=None) -> RunResult:
+          resume: bool = False, on_episode=None, demos=None) -> RunResult:
     """Train until the episode budget or the stop rule; returns the run's figures.
 
     ``make_env(first_episode)`` builds the environment; a resumed run passes the episode after
     the last logged one, so numbering continues and no logged episode is repeated or lost.
+    ``demos``: (transitions, sources) of demonstrations for the buffer of a new run
+    (``add_demos``); a resumed run has them in its checkpointed buffer already.
     """
     run = Run(train_cfg, sac_cfg, resume=resume)
     cfg = run.train
@@ -299,6 +450,8 @@ def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg:
     try:
         if len(run.log.records) < cfg.episodes:
             model = make_model(env, run, resume)
+            if demos and not run.log.records and not (run.dir / 'demos.json').exists():
+                add_demos(model, run, *demos)
             callback = EpisodeCallback(run, time.monotonic(), on_episode)
             env.on_episode_end = callback.log_episode
             try:
@@ -319,6 +472,43 @@ def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg:
         run.log.close()
         env.close()
     return result
+
+
+def drive(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg: SacConfig,
+          on_episode=None) -> RunResult:
+    """A demonstration recording: the environment's person drives every step of
+    train_cfg.episodes episodes and nothing is learned.  The run folder gets the episode log
+    (every step an intervention step); the bag of the run holds the demonstrations."""
+    run = Run(train_cfg, sac_cfg)
+    cfg = run.train
+    env = make_env(run.log.next_episode)
+    env.scene_seed = cfg.episode_seed
+    wall0 = time.monotonic()
+
+    def on_end(s):
+        s = dict(s)
+        s.pop('transition', None)
+        record = episode_record(s, cfg, run.log, time.monotonic() - wall0)
+        run.log.append(record)
+        if on_episode:
+            on_episode(record, run.log.success_rate(cfg.stop_window))
+        return len(run.log.records) < cfg.episodes
+
+    env.on_episode_end = on_end
+    idle = np.zeros(env.action_space.shape, dtype=np.float32)
+    try:
+        while not env.finished:
+            env.reset()
+            ended = False
+            while not ended:
+                info = env.step(idle)[4]
+                if not info['person']:
+                    raise RuntimeError('a demonstration step without the person\'s command')
+                ended = 'sct_episode' in info
+        return report(run, False)
+    finally:
+        run.log.close()
+        env.close()
 
 
 def report(run: Run, stopped_by_rule: bool) -> RunResult:
