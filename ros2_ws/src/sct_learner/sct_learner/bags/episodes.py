@@ -18,6 +18,7 @@ Rules (the learner's own, so the table agrees with its episode log):
   of any source; else 'aborted' (the run stopped in the middle of the episode).
 * spill / collision: the outcome is 'spill' / 'collision'.  ``robot_spill`` and
   ``robot_collision`` say whether any RobotState of the episode raised the flag.
+* intervention_steps: steps whose action was the person's (SctAction.source).
 * steps_in_state: steps after which the FSM was in each state (SctStatus.state), starting
   with 0 for the state the episode began in; constraint_counts: steps in which each named
   constraint acted.
@@ -92,6 +93,9 @@ class EpisodeRecord:
     """A RobotState of the episode had its collision flag set."""
     start_time: float = 0.0
     """Receive time of the episode's first message, s since the epoch."""
+    intervention_steps: int = 0
+    """Steps whose /sct/action was the person's (SctAction.source = SOURCE_PERSON): teleop
+    interventions, every step of a demonstration."""
     missing_actions: int = 0
     """Steps answered by a status whose /sct/action is not in the bag (a recorder that matched
     the learner late, or lost messages): the bag is then not the whole episode."""
@@ -105,7 +109,8 @@ class EpisodeRecord:
                 'template': self.template, 'constraint_steps': self.constraint_steps,
                 'seconds_in_state': dict(self.seconds_in_state),
                 'final_state': self.final_state, 'robot_spill': self.robot_spill,
-                'robot_collision': self.robot_collision, 'start_time': self.start_time}
+                'robot_collision': self.robot_collision, 'start_time': self.start_time,
+                'intervention_steps': self.intervention_steps}
 
 
 @dataclasses.dataclass
@@ -115,6 +120,7 @@ class _Acc:
     last_ns: int = 0
     steps: dict = dataclasses.field(default_factory=dict)  # step -> (stamp_ns, status)
     action_ns: dict = dataclasses.field(default_factory=dict)  # step -> first action stamp
+    person: set = dataclasses.field(default_factory=set)  # steps whose action was the person's
     operator: object = None
     judged: object = None
     spill_flag: bool = False
@@ -154,6 +160,8 @@ def episode_table(messages: Iterable[tuple[str, int, object]]) -> list[EpisodeRe
             acc.collision_flag |= bool(msg.collision)
         elif topic == ACTION_TOPIC:
             acc = acc_for(int(msg.episode), stamp)
+            if int(msg.step) not in acc.action_ns and int(getattr(msg, 'source', 0)) == 1:
+                acc.person.add(int(msg.step))
             acc.action_ns.setdefault(int(msg.step), stamp)
             latest[0] = int(msg.episode)
     start = bag_start[0] or 0
@@ -205,6 +213,7 @@ def _record(acc: _Acc, bag_start_ns: int) -> EpisodeRecord:
         seconds_in_state=seconds_in_state, final_state=last.state if last is not None else '',
         robot_spill=acc.spill_flag, robot_collision=acc.collision_flag,
         start_time=acc.first_ns * 1e-9,
+        intervention_steps=sum(1 for step, _ in steps if step in acc.person),
         missing_actions=sum(1 for step, _ in steps if step not in acc.action_ns))
 
 
@@ -282,7 +291,8 @@ def compare_with_log(records: Sequence[EpisodeRecord], log_rows: Sequence[dict],
                             f'{row["outcome"]!r} (log)')
         for key, value in (('length', r.length), ('spill', r.spill),
                            ('collision', r.collision), ('steps_in_state', r.steps_in_state),
-                           ('constraint_counts', r.constraint_counts)):
+                           ('constraint_counts', r.constraint_counts),
+                           ('intervention_steps', r.intervention_steps)):
             if key in row and row[key] != value:
                 problems.append(f'episode {episode}: {key} {value!r} (bag) vs '
                                 f'{row[key]!r} (log)')
