@@ -10,39 +10,12 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rlsct_testing import executable, wait_for
+from rlsct_testing import TRAIN_ARGS, executable, finish, start_bringup, wait_for
 
 pytestmark = pytest.mark.ros
 
 # ROS node name of each graph label.
 NODE_NAMES = {'engine': 'sct_engine', 'sim': 'sim', 'record': 'sct_recorder'}
-# Small, fast runs: SAC learns after 60 steps into a small buffer.
-TRAIN_ARGS = ['--', '--learning-starts', '60', '--ros-args', '-p', 'sac.buffer_size:=20000',
-              '-p', 'tensorboard:=false']
-
-
-def start_bringup(tmp_path, *args):
-    log = open(tmp_path / 'console.txt', 'w+')
-    proc = subprocess.Popen(
-        [str(executable('sct_learner', 'bringup')), '--runs-dir', str(tmp_path / 'runs'),
-         '--bags-dir', str(tmp_path / 'bags'), *args, *TRAIN_ARGS],
-        stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path, start_new_session=True)
-    return proc, log
-
-
-def finish(proc, log, timeout):
-    try:
-        code = proc.wait(timeout)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
-    log.seek(0)
-    text = log.read().replace('\r', '\n')
-    print('--- console ---\n' + text[-5000:])
-    return code, text
-
-
 def children(pid):
     """(pid, command line) of the processes whose parent is pid."""
     out = []

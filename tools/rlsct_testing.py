@@ -116,3 +116,36 @@ class Terminal:
                 self.proc.wait(5)
         os.close(self.master)
         return self.proc.returncode
+
+
+# Small, fast runs: SAC learns after 60 steps into a small buffer.
+TRAIN_ARGS = ['--', '--learning-starts', '60', '--ros-args', '-p', 'sac.buffer_size:=20000',
+              '-p', 'tensorboard:=false']
+
+
+def start_bringup(tmp_path, *args, train=(), params=()):
+    """bringup with `args`, then TRAIN_ARGS with `train` (learner flags) and `params` (learner
+    ROS parameters, name:=value) added."""
+    log = open(tmp_path / 'console.txt', 'w+')
+    cut = TRAIN_ARGS.index('--ros-args')
+    learner = [*TRAIN_ARGS[:cut], *train, *TRAIN_ARGS[cut:]]
+    for p in params:
+        learner += ['-p', p]
+    proc = subprocess.Popen(
+        [str(executable('sct_learner', 'bringup')), '--runs-dir', str(tmp_path / 'runs'),
+         '--bags-dir', str(tmp_path / 'bags'), *args, *learner],
+        stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path, start_new_session=True)
+    return proc, log
+
+
+def finish(proc, log, timeout):
+    try:
+        code = proc.wait(timeout)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+    log.seek(0)
+    text = log.read().replace('\r', '\n')
+    print('--- console ---\n' + text[-5000:])
+    return code, text

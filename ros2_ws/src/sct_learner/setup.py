@@ -30,6 +30,8 @@ setup(
             'replay = sct_learner.bags.replay_node:main',
             'analyze = sct_learner.bags.analyze:console_main',
             'operator = sct_learner.operator_node:main',
+            'teleop = sct_learner.teleop_node:main',
+            'scripted_person = sct_learner.scripted_person_node:main',
             'render = sct_learner.render_run:main',
         ],
     },

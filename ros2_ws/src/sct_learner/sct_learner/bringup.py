@@ -274,8 +274,8 @@ def resume_command(opts) -> str:
     argv = ['ros2 run sct_learner bringup', '--resume', opts.run_name]
     if opts.robot != defaults.robot:
         argv += ['--robot', opts.robot]
-    for name in ('condition', 'seed', 'feedback', 'sim_mode', 'runs_dir', 'bags_dir', 'config',
-                 'bridge_config'):
+    for name in ('condition', 'seed', 'feedback', 'sim_mode', 'teleop', 'runs_dir', 'bags_dir',
+                 'config', 'bridge_config'):
         value = getattr(opts, name)
         if value != getattr(defaults, name) and not (opts.robot == 'real' and name == 'feedback'):
             argv += ['--' + name.replace('_', '-'), str(value)]
@@ -329,6 +329,11 @@ def main(argv=None):
         wait_ready(graph, *ready_conditions(opts), args.ready_timeout)
         console('bringup', f'bringup: {", ".join(s.label for s in others)} ready; starting '
                            f'train')
+        if opts.teleop == 'keyboard':
+            console('bringup', 'bringup: a person drives through the keyboard: run `ros2 run '
+                               'sct_learner teleop` in another terminal'
+                    + (f' ({opts.record_demos} demonstration episodes)' if opts.record_demos
+                       else ' (key t takes over from the policy and hands back)'))
         if opts.feedback == 'operator':
             console('bringup', 'bringup: episodes are judged by a person: run `ros2 run '
                                'sct_learner operator` in another terminal')
@@ -382,7 +387,7 @@ def main(argv=None):
     if learner is not None and (run_dir / 'config.yaml').exists():
         for line in where(opts, run_dir):
             console('bringup', line)
-        if code != 0 or stop.is_set():
+        if (code != 0 or stop.is_set()) and not opts.record_demos:
             console('bringup', f'bringup: continue the run with `{resume_command(opts)}`')
     console.close()
     return code

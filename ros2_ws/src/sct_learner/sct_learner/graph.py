@@ -27,6 +27,10 @@ import yaml
 from sct_learner.config import CONDITIONS, FEEDBACK
 
 SIM_MODES = ('lockstep', 'realtime')
+#: Where a person's command comes from (sct_learner.teleop_node): nobody; a person at
+#: `ros2 run sct_learner teleop` in another terminal; teleop from a Joy topic (a joystick or
+#: SpaceMouse driver publishes /joy); teleop from /joy with the scripted stand-in for a person.
+TELEOP_INPUTS = ('none', 'keyboard', 'joy', 'scripted')
 ROBOTS = ('sim', 'real')
 
 #: Topics the recorder records besides the graph's own: the scene in 3-D of the sim or the
@@ -66,6 +70,13 @@ ARGUMENTS = (
     Argument('sim_mode', 'lockstep', 'lockstep: the sim steps as fast as the CPU allows; '
                                      'realtime: on the wall clock, one RL step per 0.1 s, as on '
                                      'the real robot', SIM_MODES),
+    Argument('teleop', 'none', "a person's command through teleop: 'keyboard' (run `ros2 run "
+                               "sct_learner teleop` in another terminal), 'joy' (teleop from "
+                               "/joy, started here), 'scripted' (teleop from /joy with the "
+                               "scripted stand-in for a person); with a person the learner "
+                               "takes interventions", TELEOP_INPUTS),
+    Argument('record_demos', '0', 'record this many demonstration episodes, driven by the person '
+                                  'through teleop, into the bag instead of training (0: train)'),
     Argument('record', 'true', 'record a bag of the run under bags_dir', ('true', 'false')),
     Argument('runs_dir', 'runs', 'folder of the run folders'),
     Argument('bags_dir', 'bags', 'folder of the bags'),
@@ -103,6 +114,8 @@ class GraphOptions:
     resume: str = ''
     feedback: str = 'sim'
     sim_mode: str = 'lockstep'
+    teleop: str = 'none'
+    record_demos: int = 0
     record: bool = True
     runs_dir: str = 'runs'
     bags_dir: str = 'bags'
@@ -111,7 +124,8 @@ class GraphOptions:
 
     def validate(self) -> 'GraphOptions':
         for name, allowed in (('robot', ROBOTS), ('condition', CONDITIONS),
-                              ('feedback', FEEDBACK), ('sim_mode', SIM_MODES)):
+                              ('feedback', FEEDBACK), ('sim_mode', SIM_MODES),
+                              ('teleop', TELEOP_INPUTS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f'{name} {getattr(self, name)!r} is not one of '
                                  f'{", ".join(allowed)}')
@@ -123,6 +137,20 @@ class GraphOptions:
         if self.robot == 'real' and self.feedback != 'operator':
             raise ValueError(f"feedback {self.feedback!r}: on the real robot a person judges "
                              f"the episodes (feedback 'operator')")
+        if self.record_demos < 0:
+            raise ValueError(f'record_demos must be 0 or more, got {self.record_demos}')
+        if self.record_demos:
+            for bad, why in ((self.teleop == 'none', "teleop 'none': nobody would drive"),
+                             (not self.record, 'record false: the demonstrations would be lost'),
+                             (bool(self.resume), f'resume {self.resume!r}: a recording is a '
+                                                 f'new run'),
+                             (self.episodes is not None, f'episodes {self.episodes}: '
+                                                         f'record_demos is the episode count')):
+                if bad:
+                    raise ValueError(f'record_demos {self.record_demos} with {why}')
+        if self.teleop == 'scripted' and not self.condition.startswith('sct-'):
+            raise ValueError(f"teleop 'scripted' drives the pouring template; condition "
+                             f"{self.condition!r} has none")
         if self.robot == 'sim' and self.bridge_config:
             raise ValueError(f'bridge_config {self.bridge_config!r} is for the real robot only')
         return self
@@ -158,6 +186,7 @@ def options_from_strings(values: dict, robot: str) -> GraphOptions:
         robot=robot, condition=v['condition'], seed=integer('seed'),
         episodes=integer('episodes') if v['episodes'] != '' else None, run=v['run'],
         resume=v['resume'], feedback=v['feedback'], sim_mode=v['sim_mode'],
+        teleop=v['teleop'], record_demos=integer('record_demos'),
         record=v['record'] == 'true', runs_dir=v['runs_dir'], bags_dir=v['bags_dir'],
         config=v['config'], bridge_config=v['bridge_config']).validate()
 
@@ -265,9 +294,19 @@ def graph_nodes(opts: GraphOptions) -> list[NodeSpec]:
         nodes.append(NodeSpec('record', 'sct_learner', 'record', parameters={
             'output': str(bag_path(opts)), 'condition': opts.condition,
             'topics': list(RECORDED_EXTRA_TOPICS)}))
+    if opts.teleop in ('joy', 'scripted'):
+        nodes.append(NodeSpec('teleop', 'sct_learner', 'teleop', parameters={
+            'input': 'joy', 'inputs': 3 if template == 'pouring' else 6}))
+    if opts.teleop == 'scripted':
+        nodes.append(NodeSpec('person', 'sct_learner', 'scripted_person',
+                              parameters={'template': template}))
     train = ['--condition', opts.condition, '--seed', str(opts.seed), '--runs-dir',
              opts.runs_dir, '--feedback', opts.feedback, '--no-progress']
     train += ['--resume', opts.resume] if opts.resume else ['--run', opts.run]
+    if opts.record_demos:
+        train += ['--teleop', 'demos', '--episodes', str(opts.record_demos)]
+    elif opts.teleop != 'none':
+        train += ['--teleop', 'interventions']
     if opts.episodes is not None:
         train += ['--episodes', str(opts.episodes)]
     if opts.config:
@@ -285,4 +324,6 @@ def ready_conditions(opts: GraphOptions) -> tuple[list[str], list[str]]:
     subscribed = ['/robot/target_pose', '/sct/action']
     if opts.record:
         subscribed.append('/sct/status')
+    if opts.teleop in ('joy', 'scripted'):
+        subscribed.append('/joy')
     return ['/sct/reset_episode', '/robot/reset'], subscribed

@@ -76,6 +76,7 @@ class GraphBackend:
         self.dropped = 0
         self.refused_outcomes = 0
         self.episode: Optional[int] = None
+        self._answered_at = 0.0
         # An executor of the node's own context, so the backend works in any context.
         self.executor = EventsExecutor(context=node.context)
         self.executor.add_node(node)
@@ -189,6 +190,63 @@ class GraphBackend:
     def _recorder_ready(self) -> bool:
         return not self._recorder_missing()
 
+    # -- the person (sct_learner.teleop_node) -------------------------------------------
+    def enable_teleop(self, always: bool):
+        """Take the person's commands from `teleop`: at every step (``always``, a demonstration
+        recording) or while the person has taken over (/sct/teleop/engaged, interventions).
+        The backend is then the SctGymEnv's ``person``."""
+        from rclpy.qos import DurabilityPolicy
+        from std_msgs.msg import Bool
+        from sct_learner.teleop_node import ACTION_TOPIC, ENGAGED_TOPIC
+        self.teleop_always = always
+        self.engaged = False
+        self._teleop = None           # (receive time, command) of the latest teleop message
+        self._answered_at = 0.0       # when the latest status or reset answer arrived
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             history=HistoryPolicy.KEEP_LAST,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(SctAction, ACTION_TOPIC, self._on_teleop, QOS)
+        self.node.create_subscription(Bool, ENGAGED_TOPIC, self._on_engaged, latched)
+
+    def _on_teleop(self, msg: SctAction):
+        if msg.source != SctAction.SOURCE_PERSON or len(msg.action) != self.n_inputs:
+            self.node.get_logger().warning(
+                f'refused a teleop command with source {msg.source} and {len(msg.action)} '
+                f'values (expected the person\'s, {self.n_inputs} values)',
+                throttle_duration_sec=5.0)
+            return
+        self._teleop = (time.monotonic(), np.asarray(msg.action, dtype=np.float64))
+
+    def _on_engaged(self, msg):
+        if bool(msg.data) != self.engaged:
+            self.engaged = bool(msg.data)
+            self.node.get_logger().info('the person takes over' if self.engaged
+                                        else 'the person hands back to the policy')
+
+    def command(self, episode: int, step: int, observation, state: str):
+        """The person's command for this step, or None while the policy drives.
+
+        The command must have been sent after the previous step's status arrived (the person
+        saw where the robot is): waiting for it paces the steps at teleop's rate.  When none
+        comes within step_timeout the recording stops with an error naming teleop; during
+        training the policy takes over again, with a warning.
+        """
+        self.executor.spin_once(timeout_sec=0.0)
+        if not (self.teleop_always or self.engaged):
+            return None
+        since = self._answered_at
+        if self._spin_until(lambda: self._teleop is not None and self._teleop[0] > since,
+                            self.step_timeout):
+            return self._teleop[1]
+        why = (f'no command from teleop on /sct/teleop/action for episode {episode} step '
+               f'{step} within {self.step_timeout:.1f} s (is `ros2 run sct_learner teleop` '
+               f'running? publishers: {self.node.count_publishers("/sct/teleop/action")})')
+        if self.teleop_always:
+            raise GraphError(why)
+        self.node.get_logger().warning(why + '; the policy drives again')
+        self.engaged = False
+        return None
+
     def reset(self, episode: int, seed: Optional[int]) -> Transition:
         self.wait_for_graph(self.reset_timeout)
         self.episode = episode
@@ -203,11 +261,14 @@ class GraphBackend:
         response = future.result()
         if not response.success:
             raise GraphError(f'reset of episode {episode} failed: {response.message}')
+        self._answered_at = time.monotonic()
         return transition_from_status(response.initial_status)
 
-    def step(self, episode: int, step: int, action: np.ndarray) -> Transition:
+    def step(self, episode: int, step: int, action: np.ndarray,
+             person: bool = False) -> Transition:
         msg = SctAction(episode=episode, step=step,
-                        action=[float(a) for a in np.asarray(action).ravel()])
+                        action=[float(a) for a in np.asarray(action).ravel()],
+                        source=SctAction.SOURCE_PERSON if person else SctAction.SOURCE_POLICY)
         msg.header.stamp = self.node.get_clock().now().to_msg()
         self.pub.publish(msg)
         key = (episode, step)
@@ -216,6 +277,7 @@ class GraphBackend:
             raise GraphError(f'no /sct/status for episode {episode} step {step} within '
                              f'{self.step_timeout:.1f} s: {self.diagnose(since=sent)}')
         t = transition_from_status(self._statuses.pop(key))
+        self._answered_at = time.monotonic()
         if t.outcome == 'aborted':
             # The engine gave up on the step: the robot did not answer its target in time.
             raise GraphError(f'sct_engine aborted episode {episode} at step {step}: '

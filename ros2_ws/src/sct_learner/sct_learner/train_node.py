@@ -19,7 +19,8 @@ from rclpy.utilities import remove_ros_args
 from sct_core.param_spec import Param, ParamError, argument_parser, dataclass_params
 from sct_core.ros_params import declare_strict
 
-from sct_learner.config import CONDITIONS, FEEDBACK, SacConfig, TrainConfig, load_yaml, merged
+from sct_learner.config import (CONDITIONS, FEEDBACK, TELEOP, SacConfig, TrainConfig, load_yaml,
+                                merged)
 
 
 #: The learner's ROS parameters: train fields by name, SAC fields as sac.<name>.
@@ -44,6 +45,14 @@ def parse_args(argv):
     p.add_argument('--stop-window', type=int, help='episodes in the stop-rule window')
     p.add_argument('--learning-starts', type=int, help='SAC learning_starts')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.add_argument('--teleop', choices=TELEOP,
+                   help="a person at `ros2 run sct_learner teleop`: 'interventions' (take over "
+                        "and hand back at any step) or 'demos' (the person drives every step, "
+                        "nothing is learned: a demonstration recording)")
+    p.add_argument('--demos', nargs='+', metavar='BAG', default=[],
+                   help='fill the replay buffer with the demonstration episodes of these bags '
+                        '(recorded with `bringup --record-demos N`; rewards recomputed for the '
+                        "run's condition) before learning starts")
     return p.parse_args(argv)
 
 
@@ -51,7 +60,8 @@ def cli_overrides(args) -> tuple[dict, dict]:
     train = {k: v for k, v in dict(
         condition=args.condition, episodes=args.episodes, seed=args.seed, run=args.run,
         runs_dir=args.runs_dir, feedback=args.feedback,
-        stop_success_rate=args.stop_success_rate, stop_window=args.stop_window).items()
+        stop_success_rate=args.stop_success_rate, stop_window=args.stop_window,
+        teleop=args.teleop).items()
         if v is not None}
     if args.resume:
         train['run'] = args.resume
@@ -128,12 +138,34 @@ def resume_hint(run_dir, done: str) -> str:
     return 'no run was started'
 
 
+def load_demos(bags, condition: str, log) -> tuple[list, list]:
+    """(transitions, sources) of the demonstration episodes of `bags`, rewarded for
+    `condition`; ValueError when a bag has none."""
+    from sct_learner.bags.demos import demos_from_bag
+    from sct_learner.demos import all_transitions, replay_engine
+    engine = replay_engine(condition)
+    transitions, sources = [], []
+    for bag in bags:
+        demos, skipped = demos_from_bag(bag, engine.template.target_frame)
+        for line in skipped:
+            log.warning(f'{bag}: not a demonstration: {line}')
+        if not demos:
+            raise ValueError(f'demonstration bag {bag} holds no demonstration episode'
+                             + (f' ({"; ".join(skipped[:3])})' if skipped else ''))
+        transitions += all_transitions(demos, engine)
+        sources += [{'source': d.source, 'outcome': d.outcome, 'length': d.length}
+                    for d in demos]
+    log.info(f'{len(sources)} demonstration episodes ({len(transitions)} transitions) from '
+             f'{len(bags)} bag(s), rewards of {condition}')
+    return transitions, sources
+
+
 def run(node: LearnerNode, args) -> int:
     from sct_core.engine import SctEngine, default_template_for
     from sct_core.loader import load_template
     from sct_learner.envs import SctGymEnv
     from sct_learner.graph_backend import GraphBackend, GraphError
-    from sct_learner.training import default_run_name, train
+    from sct_learner.training import default_run_name, drive, train
 
     log = node.get_logger()
     try:
@@ -146,6 +178,17 @@ def run(node: LearnerNode, args) -> int:
     train_cfg = dataclasses.replace(train_cfg, run=node.run_dir.name)
     template = load_template(default_template_for(train_cfg.condition))
     n_inputs = SctEngine(template, train_cfg.condition).n_inputs
+    demos = None
+    if args.demos:
+        if args.resume or train_cfg.teleop == 'demos':
+            log.error('--demos fills the buffer of a new learning run: not with --resume (the '
+                      'checkpointed buffer has them) or --teleop demos')
+            return 2
+        try:
+            demos = load_demos(args.demos, train_cfg.condition, log)
+        except ValueError as exc:
+            log.error(str(exc))
+            return 2
     backend = GraphBackend(node, n_inputs, step_timeout=train_cfg.step_timeout,
                            reset_timeout=train_cfg.reset_timeout, feedback=train_cfg.feedback,
                            outcome_timeout=train_cfg.outcome_timeout,
@@ -158,10 +201,24 @@ def run(node: LearnerNode, args) -> int:
             log.info(f'episode {record.episode}: {record.outcome} return {record.ret:.2f} '
                      f'length {record.length} success rate {rate:.2f}')
 
+    person = None
+    if train_cfg.teleop != 'off':
+        backend.enable_teleop(always=train_cfg.teleop == 'demos')
+        person = backend
+        log.info('a person drives ' + ('every step (demonstration recording)'
+                                       if train_cfg.teleop == 'demos' else
+                                       'when they take over (teleop: key t or the Joy button)'))
+
+    def make_env(first):
+        return SctGymEnv(backend, first_episode=first, person=person)
+
     try:
         backend.wait_for_graph(train_cfg.reset_timeout)
-        result = train(lambda first: SctGymEnv(backend, first_episode=first), train_cfg,
-                       sac_cfg, resume=bool(args.resume), on_episode=on_episode)
+        if train_cfg.teleop == 'demos':
+            result = drive(make_env, train_cfg, sac_cfg, on_episode=on_episode)
+        else:
+            result = train(make_env, train_cfg, sac_cfg, resume=bool(args.resume),
+                           on_episode=on_episode, demos=demos)
     except GraphError as exc:
         log.error(f'the graph stopped answering: {exc}. '
                   f'{resume_hint(node.run_dir, "The run is checkpointed")}')
