@@ -21,6 +21,9 @@ NODES = [
     ('sct_learner', 'train', 'sct_learner.train_node', 'train', 'episodes'),
     ('sct_learner', 'record', 'sct_learner.bags.record_node', 'sct_recorder', 'depth'),
     ('sct_learner', 'operator', 'sct_learner.operator_node', 'operator', 'grace_period'),
+    ('sct_learner', 'teleop', 'sct_learner.teleop_node', 'teleop', 'rate'),
+    ('sct_learner', 'scripted_person', 'sct_learner.scripted_person_node', 'scripted_person',
+     'rate'),
 ]
 IDS = [n[1] for n in NODES]
 
