@@ -31,7 +31,9 @@ class SacConfig:
     gradient_steps: int = 8
     """Gradient steps per training phase."""
     learning_starts: int = 1000
-    """Environment steps collected with the initial policy before learning starts."""
+    """Environment steps collected with the initial policy before learning starts.  A run
+    that starts from demonstrations acts with its policy from the first step and trains its
+    critics from there, and holds the policy's own updates until this step."""
     batch_size: int = 256
     """Minibatch size of a gradient step."""
     learning_rate: float = 3e-4
@@ -48,9 +50,6 @@ class SacConfig:
     """Share of each minibatch drawn from the transitions a person drove (demonstrations and
     interventions) while the buffer holds any, as HIL-SERL does; the rest uniformly from the
     whole buffer.  No effect on a run without them."""
-    demo_learning_starts: int = 0
-    """learning_starts of a run whose buffer starts with demonstrations: the random warm-up
-    is there to fill an empty buffer, and the demonstrations have filled it."""
     bc_steps: int = 1000
     """Gradient steps fitting the policy to the demonstrations (the log-likelihood of their
     actions, minibatches of batch_size) before learning starts; 0: none."""
@@ -61,7 +60,7 @@ class SacConfig:
     blurs it into a random policy before the critics have learned anything."""
     critic_warmup_steps: int = 2000
     """SAC updates on the demonstrations with the policy held, after the behaviour cloning and
-    before learning starts (the critics learn the demonstrated policy's value); 0: none."""
+    before the first step (the critics learn the demonstrated policy's value); 0: none."""
     torch_threads: int = 1
     """CPU threads of torch.  One is fastest for these small networks: more threads spin
     against the sim and the other nodes for the same cores (measured 15x slower with 2)."""

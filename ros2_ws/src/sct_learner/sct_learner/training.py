@@ -228,6 +228,8 @@ class EpisodeCallback(BaseCallback):
         self._ended = False            # the step in hand ended an episode
         self._rewind = None            # buffer (pos, full) before SB3's copy of a stored step
         self.unlogged = 0              # stored transitions of the episode not yet logged
+        self.held = None               # optimizers add_demos held, released at release_at
+        self.release_at = 0
 
     def _on_training_start(self):
         if self.cfg.progress:
@@ -236,6 +238,9 @@ class EpisodeCallback(BaseCallback):
                                        window=self.cfg.stop_window, desc=self.cfg.condition)
 
     def _on_step(self) -> bool:
+        if self.held is not None and self.model.num_timesteps >= self.release_at:
+            release_policy(self.model, self.held)
+            self.held = None
         self._take_back_copy()
         ended, self._ended = self._ended, False
         if ended:
@@ -337,34 +342,50 @@ def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
     return model
 
 
-def add_demos(model: SAC, run: Run, transitions: list, sources: list) -> int:
-    """Start a new run from demonstrations: put their transitions in the buffer (marked as
-    the person's), fit the policy to their actions (``bc_steps``), and let the policy act and
-    learn after ``demo_learning_starts`` steps instead of ``learning_starts``.  demos.json in
-    the run folder says what was done."""
+def add_demos(model: SAC, run: Run, transitions: list, sources: list):
+    """Start a new run from demonstrations (demos.json in the run folder says what was done):
+
+    1. their transitions go into the buffer, marked as the person's;
+    2. the policy is fitted to their actions (``bc_steps`` of behaviour cloning) and the
+       entropy coefficient starts at ``demo_ent_coef``;
+    3. the critics learn the value of that policy on them (``critic_warmup_steps`` of SAC's
+       updates with the policy and the entropy coefficient held);
+    4. from the first step the policy acts (no random warm-up: the buffer is not empty) and
+       the critics keep learning, while the policy and the entropy coefficient stay held
+       until ``learning_starts`` steps: their first updates follow critics that have seen the
+       policy act, not only the demonstrations.
+
+    Returns the held optimizers, for ``release_policy`` at ``learning_starts``.
+    """
     from sct_learner.demos import prefill
     n = prefill(model.replay_buffer, transitions, person=True)
-    model.learning_starts = run.sac.demo_learning_starts
     loss = behaviour_cloning(model, transitions, run.sac.bc_steps, run.sac.batch_size,
                              run.train.seed)
     if run.sac.demo_ent_coef > 0 and getattr(model, 'log_ent_coef', None) is not None:
         import torch
         with torch.no_grad():
             model.log_ent_coef.fill_(float(np.log(run.sac.demo_ent_coef)))
-    critic_warmup(model, run.sac.critic_warmup_steps)
+    held = hold_policy(model)
+    if run.sac.critic_warmup_steps > 0:
+        model.train(gradient_steps=run.sac.critic_warmup_steps, batch_size=model.batch_size)
+    model.learning_starts = 0
     (run.dir / 'demos.json').write_text(json.dumps(
-        {'episodes': len(sources), 'transitions': n, 'learning_starts': model.learning_starts,
-         'bc_steps': run.sac.bc_steps, 'bc_final_loss': loss,
-         'critic_warmup_steps': run.sac.critic_warmup_steps,
-         'ent_coef_after_warmup': _ent_coef(model), 'sources': sources}, indent=1))
-    return n
+        {'episodes': len(sources), 'transitions': n, 'bc_steps': run.sac.bc_steps,
+         'bc_final_loss': loss, 'critic_warmup_steps': run.sac.critic_warmup_steps,
+         'ent_coef_after_warmup': _ent_coef(model),
+         'policy_held_until_step': run.sac.learning_starts, 'sources': sources}, indent=1))
+    return held
 
 
 class _HeldOptimizer:
     """Stands in for an optimizer whose parameters must not move: SB3's SAC.train steps it
-    (and sets its learning rate) like any other."""
+    (and sets its learning rate) like any other, and a checkpoint saves the real one's state
+    (a run resumed from a checkpoint inside the hold goes on without it)."""
 
     param_groups: list = []
+
+    def __init__(self, real):
+        self.real = real
 
     def zero_grad(self, set_to_none: bool = True):
         pass
@@ -372,27 +393,30 @@ class _HeldOptimizer:
     def step(self, closure=None):
         pass
 
+    def state_dict(self):
+        return self.real.state_dict()
 
-def critic_warmup(model: SAC, steps: int):
-    """SAC's own updates on the buffer (the demonstrations) with the actor and the entropy
-    coefficient held: the critics learn the value of the demonstrated policy, so the first
-    online updates of the actor follow a critic that knows the demonstrations instead of an
-    untrained one."""
-    if steps <= 0:
-        return
-    actor_optimizer = model.actor.optimizer
-    ent_optimizer = getattr(model, 'ent_coef_optimizer', None)
-    model.actor.optimizer = _HeldOptimizer()
-    if ent_optimizer is not None:
-        model.ent_coef_optimizer = _HeldOptimizer()
-    try:
-        model.train(gradient_steps=steps, batch_size=model.batch_size)
-    finally:
-        model.actor.optimizer = actor_optimizer
-        actor_optimizer.zero_grad()
-        if ent_optimizer is not None:
-            model.ent_coef_optimizer = ent_optimizer
-            ent_optimizer.zero_grad()
+    def load_state_dict(self, state):
+        self.real.load_state_dict(state)
+
+
+def hold_policy(model: SAC):
+    """Hold the actor's and the entropy coefficient's optimizers, so that SAC's updates move
+    the critics only; returns what ``release_policy`` puts back."""
+    held = (model.actor.optimizer, getattr(model, 'ent_coef_optimizer', None))
+    model.actor.optimizer = _HeldOptimizer(held[0])
+    if held[1] is not None:
+        model.ent_coef_optimizer = _HeldOptimizer(held[1])
+    return held
+
+
+def release_policy(model: SAC, held) -> None:
+    actor, ent = held
+    model.actor.optimizer = actor
+    actor.zero_grad()
+    if ent is not None:
+        model.ent_coef_optimizer = ent
+        ent.zero_grad()
 
 
 def _ent_coef(model: SAC) -> Optional[float]:
@@ -450,9 +474,10 @@ def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg:
     try:
         if len(run.log.records) < cfg.episodes:
             model = make_model(env, run, resume)
-            if demos and not run.log.records and not (run.dir / 'demos.json').exists():
-                add_demos(model, run, *demos)
             callback = EpisodeCallback(run, time.monotonic(), on_episode)
+            if demos and not run.log.records and not (run.dir / 'demos.json').exists():
+                callback.held = add_demos(model, run, *demos)
+                callback.release_at = run.sac.learning_starts
             env.on_episode_end = callback.log_episode
             try:
                 model.learn(total_timesteps=10 ** 12, callback=callback,
