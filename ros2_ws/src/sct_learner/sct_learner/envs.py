@@ -131,8 +131,9 @@ class SctGymEnv(gym.Env):
         if by_person:
             action = np.clip(np.asarray(command, dtype=np.float64).ravel(), -1.0, 1.0)
             self._person_steps += 1
+        # A backend that never drives for a person may leave the keyword out.
         t = self.backend.step(self.episode, self._step, np.asarray(action, dtype=np.float64),
-                              person=by_person)
+                              **({'person': True} if by_person else {}))
         self._state = t.state
         self._step += 1
         self._return += t.reward

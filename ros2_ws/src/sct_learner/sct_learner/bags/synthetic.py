@@ -99,7 +99,8 @@ def synthetic_run(rng: np.random.Generator, params: SyntheticParams | None = Non
             action = rng.uniform(-1.0, 1.0, 3)
             yield StreamMessage('/sct/action', GRAPH_TOPICS['/sct/action'], T[
                 'sct_msgs/msg/SctAction'](header=header(), episode=episode, step=step,
-                                         action=action.astype(np.float64)), episode, step)
+                                         action=action.astype(np.float64), source=0),
+                                episode, step)
             # Approach the mug, then tilt: a smooth profile with some noise.
             progress = (step + 1) / length
             target = mug + (tool - mug) * (1.0 - progress) ** 1.5 + rng.normal(0, 0.002, 3)
