@@ -16,16 +16,14 @@ import termios
 import time
 import tty
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 from sct_msgs.msg import EpisodeOutcome, SctStatus
 from std_srvs.srv import Trigger
 
-from sct_core.param_spec import Param, ParamError, argument_parser
+from sct_core.param_spec import Param, argument_parser
 from sct_core.ros_params import declare_strict
 
 from sct_learner.operator_ui import OperatorDesk, OperatorParams
@@ -174,22 +172,8 @@ def main(argv=None):
         'u undo (within grace_period), r scene reset done, q quit. Publishes '
         '/sct/episode_outcome (source "operator"); run the learner with feedback:=operator.',
         PARAMETERS).parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = OperatorNode(argv=argv)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParamError as exc:  # an unknown or wrong-typed parameter: one line, nothing runs
-        print(exc, file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    from sct_learner.node_main import spin_node
+    return spin_node(lambda: OperatorNode(argv=argv), argv)
 
 
 if __name__ == '__main__':

@@ -13,8 +13,6 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from sct_msgs.msg import SctStatus
@@ -90,21 +88,8 @@ def main(argv=None):
                     'A scripted stand-in for a person at a joystick: the scripted pour as '
                     'sensor_msgs/Joy for `teleop input:=joy`, pressing the takeover button at '
                     'takeover_steps.', PARAMETERS).parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = ScriptedPersonNode(argv=argv)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParamError as exc:
-        print(exc, file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    from sct_learner.node_main import spin_node
+    return spin_node(lambda: ScriptedPersonNode(argv=argv), argv)
 
 
 if __name__ == '__main__':

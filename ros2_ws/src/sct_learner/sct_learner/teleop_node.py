@@ -16,8 +16,6 @@ from __future__ import annotations
 import sys
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
@@ -174,22 +172,8 @@ def main(argv=None):
         'rate, marked as the person\'s; t (or the Joy takeover button) takes over from the '
         'policy and hands back (/sct/teleop/engaged).', PARAMETERS).parse_args(
             remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = TeleopNode(argv=argv)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParamError as exc:  # an unknown or wrong-typed parameter: one line, nothing runs
-        print(exc, file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    from sct_learner.node_main import spin_node
+    return spin_node(lambda: TeleopNode(argv=argv), argv)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,34 @@
+"""The main() of a terminal or helper node, as in the ROS 2 Jazzy demos (rclpy)."""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+from sct_core.param_spec import ParamError
+
+
+def spin_node(make_node, argv) -> int:
+    """rclpy.init, build the node, spin it until Ctrl-C or shutdown, close and destroy it.
+
+    A ParamError while building (an unknown or wrong-typed parameter) prints its one line and
+    returns 2, nothing runs; the node's ``close()``, if it has one, runs before destroy_node.
+    """
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParamError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            if hasattr(node, 'close'):
+                node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
