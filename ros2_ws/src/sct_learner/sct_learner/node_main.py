@@ -9,6 +9,16 @@ from rclpy.executors import ExternalShutdownException
 from sct_core.param_spec import ParamError
 
 
+def node_main(executable: str, description: str, params, make_node, argv=None) -> int:
+    """The main() of an sct_learner node: --help from its parameters, then ``spin_node``."""
+    from rclpy.utilities import remove_ros_args
+    from sct_core.param_spec import argument_parser
+    argv = sys.argv if argv is None else argv
+    argument_parser('sct_learner', executable, description, params).parse_args(
+        remove_ros_args(argv)[1:])
+    return spin_node(lambda: make_node(argv), argv)
+
+
 def spin_node(make_node, argv) -> int:
     """rclpy.init, build the node, spin it until Ctrl-C or shutdown, close and destroy it.
 

@@ -19,11 +19,10 @@ import tty
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import remove_ros_args
 from sct_msgs.msg import EpisodeOutcome, SctStatus
 from std_srvs.srv import Trigger
 
-from sct_core.param_spec import Param, argument_parser
+from sct_core.param_spec import Param
 from sct_core.ros_params import declare_strict
 
 from sct_learner.operator_ui import OperatorDesk, OperatorParams
@@ -65,6 +64,12 @@ class Keyboard:
         if self.saved is not None:
             termios.tcsetattr(self.fd, termios.TCSADRAIN, self.saved)
             self.saved = None
+
+    def close(self, out):
+        """Give the terminal back: its mode, the cursor, a fresh line."""
+        self.restore()
+        out.write(SHOW_CURSOR + '\r\n')
+        out.flush()
 
 
 PARAMETERS = (
@@ -159,21 +164,17 @@ class OperatorNode(Node):
             self._bell = False
 
     def close(self):
-        self.keyboard.restore()
-        self.out.write(SHOW_CURSOR + '\r\n')
-        self.out.flush()
+        self.keyboard.close(self.out)
 
 
 def main(argv=None):
-    argv = sys.argv if argv is None else argv
-    argument_parser(
-        'sct_learner', 'operator',
+    from sct_learner.node_main import node_main
+    return node_main(
+        'operator',
         'Terminal UI for judging real-robot episodes: keys s success, p spill, f failure, '
         'u undo (within grace_period), r scene reset done, q quit. Publishes '
         '/sct/episode_outcome (source "operator"); run the learner with feedback:=operator.',
-        PARAMETERS).parse_args(remove_ros_args(argv)[1:])
-    from sct_learner.node_main import spin_node
-    return spin_node(lambda: OperatorNode(argv=argv), argv)
+        PARAMETERS, lambda args: OperatorNode(argv=args), argv)
 
 
 if __name__ == '__main__':

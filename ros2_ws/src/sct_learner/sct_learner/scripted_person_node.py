@@ -14,11 +14,10 @@ import sys
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.utilities import remove_ros_args
 from sct_msgs.msg import SctStatus
 from sensor_msgs.msg import Joy
 
-from sct_core.param_spec import Param, ParamError, argument_parser
+from sct_core.param_spec import Param, ParamError
 from sct_core.ros_params import declare_strict
 
 from sct_learner.teleop import JoyMapping
@@ -83,13 +82,13 @@ class ScriptedPersonNode(Node):
 
 
 def main(argv=None):
-    argv = sys.argv if argv is None else argv
-    argument_parser('sct_learner', 'scripted_person',
-                    'A scripted stand-in for a person at a joystick: the scripted pour as '
+    from sct_learner.node_main import node_main
+    return node_main(
+        'scripted_person',
+        'A scripted stand-in for a person at a joystick: the scripted pour as '
                     'sensor_msgs/Joy for `teleop input:=joy`, pressing the takeover button at '
-                    'takeover_steps.', PARAMETERS).parse_args(remove_ros_args(argv)[1:])
-    from sct_learner.node_main import spin_node
-    return spin_node(lambda: ScriptedPersonNode(argv=argv), argv)
+                    'takeover_steps.',
+        PARAMETERS, lambda args: ScriptedPersonNode(argv=args), argv)
 
 
 if __name__ == '__main__':

@@ -18,12 +18,11 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import remove_ros_args
 from sct_msgs.msg import SctAction, SctStatus
 from sensor_msgs.msg import Joy
 from std_msgs.msg import Bool
 
-from sct_core.param_spec import Param, ParamError, argument_parser
+from sct_core.param_spec import Param, ParamError
 from sct_core.ros_params import declare_strict
 
 from sct_learner.teleop import JoyMapping, JoyTeleop, KeyTeleop, keys_help
@@ -157,23 +156,18 @@ class TeleopNode(Node):
 
     def close(self):
         if self.keyboard is not None:
-            from sct_learner.operator_node import SHOW_CURSOR
-            self.keyboard.restore()
-            self.out.write(SHOW_CURSOR + '\r\n')
-            self.out.flush()
+            self.keyboard.close(self.out)
 
 
 def main(argv=None):
-    argv = sys.argv if argv is None else argv
-    argument_parser(
-        'sct_learner', 'teleop',
+    from sct_learner.node_main import node_main
+    return node_main(
+        'teleop',
         'A person drives the SCT: the 3-D command from this terminal\'s keys (input:=keyboard) '
         'or a sensor_msgs/Joy topic (input:=joy), published on /sct/teleop/action at the step '
         'rate, marked as the person\'s; t (or the Joy takeover button) takes over from the '
-        'policy and hands back (/sct/teleop/engaged).', PARAMETERS).parse_args(
-            remove_ros_args(argv)[1:])
-    from sct_learner.node_main import spin_node
-    return spin_node(lambda: TeleopNode(argv=argv), argv)
+        'policy and hands back (/sct/teleop/engaged).',
+        PARAMETERS, lambda args: TeleopNode(argv=args), argv)
 
 
 if __name__ == '__main__':
