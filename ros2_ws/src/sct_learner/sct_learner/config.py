@@ -58,6 +58,10 @@ class SacConfig:
     'auto'; 0: SB3's initial 1.0).  The policy fitted to the demonstrations is far narrower than
     a fresh one, and at 1.0 the entropy term outweighs the per-step rewards (|a^T a| <= 3) and
     blurs it into a random policy before the critics have learned anything."""
+    bc_weight: float = 2.5
+    """Weight of the behaviour-cloning term (mean squared difference between the policy's
+    action and the person's, on the person's transitions) in every policy update of a run
+    that started from demonstrations; 0: plain SAC updates."""
     critic_warmup_steps: int = 2000
     """SAC updates on the demonstrations with the policy held, after the behaviour cloning and
     before the first step (the critics learn the demonstrated policy's value); 0: none."""

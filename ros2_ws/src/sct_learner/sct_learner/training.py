@@ -241,6 +241,8 @@ class EpisodeCallback(BaseCallback):
         if self.held is not None and self.model.num_timesteps >= self.release_at:
             release_policy(self.model, self.held)
             self.held = None
+            sac = self.run.sac
+            regularize_policy(self.model, sac.bc_weight, sac.batch_size, self.cfg.seed)
         self._take_back_copy()
         ended, self._ended = self._ended, False
         if ended:
@@ -353,7 +355,9 @@ def add_demos(model: SAC, run: Run, transitions: list, sources: list):
     4. from the first step the policy acts (no random warm-up: the buffer is not empty) and
        the critics keep learning, while the policy and the entropy coefficient stay held
        until ``learning_starts`` steps: their first updates follow critics that have seen the
-       policy act, not only the demonstrations.
+       policy act, not only the demonstrations;
+    5. from then on each policy update carries a behaviour-cloning term on the person's
+       transitions (``bc_weight``, ``_BehaviourRegularized``).
 
     Returns the held optimizers, for ``release_policy`` at ``learning_starts``.
     """
@@ -373,7 +377,8 @@ def add_demos(model: SAC, run: Run, transitions: list, sources: list):
         {'episodes': len(sources), 'transitions': n, 'bc_steps': run.sac.bc_steps,
          'bc_final_loss': loss, 'critic_warmup_steps': run.sac.critic_warmup_steps,
          'ent_coef_after_warmup': _ent_coef(model),
-         'policy_held_until_step': run.sac.learning_starts, 'sources': sources}, indent=1))
+         'policy_held_until_step': run.sac.learning_starts, 'bc_weight': run.sac.bc_weight,
+         'sources': sources}, indent=1))
     return held
 
 
@@ -398,6 +403,52 @@ class _HeldOptimizer:
 
     def load_state_dict(self, state):
         self.real.load_state_dict(state)
+
+
+class _BehaviourRegularized:
+    """The actor's optimizer with a behaviour-cloning term: before each step it adds the
+    gradient of ``weight`` x the mean squared difference between the policy's deterministic
+    action and the person's action on a minibatch of the person's transitions (demonstrations
+    and interventions), so SAC's policy update keeps close to what the person did where the
+    person acted, and free elsewhere (as TD3+BC regularizes its actor)."""
+
+    def __init__(self, real, model: SAC, weight: float, batch_size: int, seed: int):
+        self.real, self.model, self.weight = real, model, float(weight)
+        self.batch_size = batch_size
+        self.rng = np.random.default_rng(seed)
+
+    @property
+    def param_groups(self):
+        return self.real.param_groups
+
+    def zero_grad(self, set_to_none: bool = True):
+        self.real.zero_grad(set_to_none=set_to_none)
+
+    def step(self, closure=None):
+        import torch
+        buf = self.model.replay_buffer
+        n = buf.buffer_size if buf.full else buf.pos
+        people = np.flatnonzero(buf.person[:n])
+        if len(people):
+            idx = people[self.rng.integers(0, len(people), size=self.batch_size)]
+            obs = torch.as_tensor(buf.observations[idx, 0], device=self.model.device)
+            act = torch.as_tensor(buf.actions[idx, 0], device=self.model.device)
+            loss = self.weight * ((self.model.actor(obs, deterministic=True) - act) ** 2).mean()
+            loss.backward()
+        self.real.step(closure)
+
+    def state_dict(self):
+        return self.real.state_dict()
+
+    def load_state_dict(self, state):
+        self.real.load_state_dict(state)
+
+
+def regularize_policy(model: SAC, weight: float, batch_size: int, seed: int) -> None:
+    """Add the behaviour-cloning term to the actor's updates (weight 0: none)."""
+    if weight > 0 and not isinstance(model.actor.optimizer, _BehaviourRegularized):
+        model.actor.optimizer = _BehaviourRegularized(model.actor.optimizer, model, weight,
+                                                      batch_size, seed)
 
 
 def hold_policy(model: SAC):
@@ -478,6 +529,13 @@ def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg:
             if demos and not run.log.records and not (run.dir / 'demos.json').exists():
                 callback.held = add_demos(model, run, *demos)
                 callback.release_at = run.sac.learning_starts
+            elif (run.dir / 'demos.json').exists():
+                # a resumed run that started from demonstrations goes on as it began
+                if model.num_timesteps < run.sac.learning_starts:
+                    callback.held = hold_policy(model)
+                    callback.release_at = run.sac.learning_starts
+                else:
+                    regularize_policy(model, run.sac.bc_weight, run.sac.batch_size, cfg.seed)
             env.on_episode_end = callback.log_episode
             try:
                 model.learn(total_timesteps=10 ** 12, callback=callback,
