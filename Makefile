@@ -21,7 +21,7 @@ WS_INPUTS := $(shell find $(WS)/src -name package.xml -o -name setup.py -o -name
                -o -path '*/config/*.yaml' -o -path '*/models/*.xml' -o -path '*/launch/*.py' 2>/dev/null)
 
 .PHONY: setup test train fuzz lock bench-engine bench-sim bench-graph bench-record \
-	bench-learning bench-fig5 bench-envelope clean
+	bench-learning bench-fig5 bench-demos bench-envelope clean
 
 setup: $(VENV)/.installed $(WS)/install/.built osmesa
 
@@ -116,6 +116,14 @@ bench-fig5: setup
 	$(ENV); export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 1 ))}
 	$(FIG5_CMD)
 	python bench/collect_results.py runs/bench/fig5 bench/results/fig5 --command "$(FIG5_CMD)"
+
+DEMOS_CMD := python -m sct_learner.experiment --conditions sct-shaped,sct-sparse \
+	--seeds 0,1,2,3,4 --episodes 80 --stop --demos 5 --jobs 2 --random-episodes 5 \
+	--out runs/demos
+bench-demos: setup
+	$(ENV); export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 1 ))}
+	$(DEMOS_CMD)
+	python bench/collect_results.py runs/demos bench/results/demos --command "$(DEMOS_CMD)"
 
 # The envelope of safe pours: scripted pours through the pouring SCT (a few minutes).
 bench-envelope: setup
