@@ -66,6 +66,33 @@ def wait_for(predicate, timeout, interval=0.05, what='condition'):
     raise AssertionError(f'timed out after {timeout} s waiting for {what}')
 
 
+def call_service(client, request, timeout=30.0, resend_after=5.0, what='the service'):
+    """Call a service whose executor spins in another thread; the response.
+
+    The request is sent again every `resend_after` s without an answer: a server that answers
+    before DDS has matched the client's response reader loses the response (rmw_fastrtps waits
+    only 100 ms for the match), which happens to the first call of a new client on a loaded
+    machine.  Only for servers that answer a repeated request as the first one.
+    """
+    deadline = time.monotonic() + timeout
+    futures = []
+    while not any(f.done() for f in futures):
+        now = time.monotonic()
+        if now >= deadline:
+            for f in futures:
+                client.remove_pending_request(f)
+            raise AssertionError(f'timed out after {timeout} s waiting for {what} '
+                                 f'({len(futures)} requests sent)')
+        futures.append(client.call_async(request))
+        until = min(deadline, now + resend_after)
+        while time.monotonic() < until and not any(f.done() for f in futures):
+            time.sleep(0.02)
+    for f in futures:
+        if not f.done():
+            client.remove_pending_request(f)
+    return next(f.result() for f in futures if f.done())
+
+
 class Terminal:
     """A process on a pseudo-terminal: type keys, read what it draws (escape codes removed)."""
 

@@ -106,6 +106,9 @@ class SimNode(Node):
         self.judged = True
         self.target_stamp = Time()
         self.targets_dropped = 0
+        # (episode, seed) and answer of the last reset: a client that got no answer (a response
+        # lost while DDS was still matching its reader) may send the same request again.
+        self._last_reset = None
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.state_pub = self.create_publisher(RobotState, '/robot/state', qos)
@@ -217,6 +220,17 @@ class SimNode(Node):
         self._publish(self.sim.advance(1))
 
     def _on_reset(self, request, response):
+        key = (int(request.episode), int(request.seed))
+        if (self._last_reset is not None and self._last_reset[0] == key and not self.judged
+                and self.episode == key[0] and self.sim.step_count == 0):
+            # The same request again before the episode's first step: answered as before, the
+            # episode is not started twice (and not reported as aborted).
+            first = self._last_reset[1]
+            response.success, response.message = first.success, first.message
+            response.initial_state = first.initial_state
+            self.get_logger().info(f'episode {self.episode}: reset request repeated, answered '
+                                   'again')
+            return response
         if self.episode is not None and not self.judged:
             self._publish_outcome(EpisodeOutcome.OUTCOME_ABORTED,
                                   f'reset to episode {request.episode} before the end',
@@ -240,6 +254,7 @@ class SimNode(Node):
         response.message = (f'mug tip at ({mug[0]:.3f}, {mug[1]:.3f}, {mug[2]:.3f}), '
                             f'thermos tip at ({tip[0]:.3f}, {tip[1]:.3f}, {tip[2]:.3f})')
         response.initial_state = state
+        self._last_reset = (key, response)
         self.get_logger().info(f'episode {self.episode}: {response.message}')
         return response
 

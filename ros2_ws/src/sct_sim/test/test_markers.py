@@ -85,7 +85,7 @@ def test_sim_node_publishes_the_scene_in_the_base_frame(ros_node):
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rlsct_testing import wait_for
+    from rlsct_testing import call_service, wait_for
     from sct_core.ros_conversions import pose_to_se3, se3_to_pose
     from sct_msgs.msg import SctStatus
     from sct_msgs.srv import ResetRobot
@@ -113,12 +113,11 @@ def test_sim_node_publishes_the_scene_in_the_base_frame(ros_node):
         assert client.wait_for_service(timeout_sec=30)
         wait_for(lambda: target_pub.get_subscription_count() and
                  status_pub.get_subscription_count(), 30, what='the sim to subscribe')
-        future = client.call_async(ResetRobot.Request(episode=1, seed=3))
-        wait_for(future.done, 30, what='the reset')
+        reset = call_service(client, ResetRobot.Request(episode=1, seed=3), what='the reset')
         wait_for(lambda: len(arrays) >= 1, 10, what='markers after the reset')
         status_pub.publish(SctStatus(episode=1, step=0, state='Translational',
                                      constraints_acted=['above_table']))
-        tool = pose_to_se3(future.result().initial_state.tool_pose)
+        tool = pose_to_se3(reset.initial_state.tool_pose)
         goal = pin.SE3(tool.rotation, tool.translation + np.array([0.0, 0.0, 0.02]))
         target = PoseStamped()
         target.header.frame_id = 'base'

@@ -18,7 +18,7 @@ from sct_core.ros_conversions import pose_to_se3, se3_to_pose
 from sct_msgs.msg import EpisodeOutcome, RobotState
 from sct_msgs.srv import ResetRobot
 
-from rlsct_testing import executable, wait_for
+from rlsct_testing import call_service, executable, wait_for
 from sct_sim.pouring import PouringSim
 
 pytestmark = pytest.mark.ros
@@ -58,9 +58,8 @@ class Probe:
     def reset(self, episode, seed):
         assert self.reset_client.wait_for_service(timeout_sec=30.0)
         wait_for(lambda: self.pub.get_subscription_count() > 0, 30.0, what='sim subscription')
-        future = self.reset_client.call_async(ResetRobot.Request(episode=episode, seed=seed))
-        wait_for(future.done, 30.0, what='/robot/reset answer')
-        return future.result()
+        return call_service(self.reset_client, ResetRobot.Request(episode=episode, seed=seed),
+                            what='/robot/reset answer')
 
     def send(self, pose, frame='base'):
         self.stamp += 1
@@ -136,6 +135,27 @@ def test_lockstep_reset_and_steps_match_the_library(ros_node, probe):
     assert all(stamp in clocks for stamp in stamps)
     seconds = [sec + nsec * 1e-9 for sec, nsec in stamps]
     assert seconds == pytest.approx([0.3 + 0.1 * k for k in range(len(seconds))], abs=1e-6)
+
+
+def test_a_repeated_reset_before_the_first_step_is_answered_again(ros_node, probe):
+    # A client whose first answer was lost sends the same request again: same answer, the
+    # episode neither restarted nor reported as aborted.
+    ros_node('sct_sim', 'sim', '--ros-args', '-p', 'mode:=lockstep')
+    first = probe.reset(2, 9)
+    again = probe.reset(2, 9)
+    assert again.success and again.initial_state == first.initial_state
+    pose = pose_to_se3(first.initial_state.tool_pose)
+    lowered = pin.SE3(pose.rotation, pose.translation + np.array([0.0, 0.0, -0.01]))
+    assert probe.answer(probe.send(lowered)).step == 1
+    time.sleep(0.3)
+    assert probe.outcomes == []
+    # After a step the same request is a new start of the episode: the one under way ends as
+    # aborted.
+    restart = probe.reset(2, 9)
+    assert restart.success and restart.initial_state.step == 0
+    wait_for(lambda: len(probe.outcomes) == 1, 10.0, what='the aborted outcome')
+    assert (probe.outcomes[0].episode, probe.outcomes[0].outcome) == \
+        (2, EpisodeOutcome.OUTCOME_ABORTED)
 
 
 def test_the_judge_reports_a_collision_once_and_the_sim_then_holds(ros_node, probe):
