@@ -50,6 +50,7 @@ from .param_spec import Param, ParamError, argument_parser
 from .rewards import Events, Outcome, make_reward
 from .ros_conversions import pose_to_se3, se3_to_pose
 from .ros_params import declare_strict
+from .ros_shutdown import spin_until_shutdown
 
 assert int(Outcome.ABORTED) == EpisodeOutcome.OUTCOME_ABORTED
 
@@ -417,10 +418,7 @@ def parse_args(argv):
 
 
 def _spin_quietly(executor):
-    try:
-        executor.spin()
-    except ExternalShutdownException:
-        pass
+    spin_until_shutdown(executor.spin)
 
 
 def main(args=None):
@@ -439,7 +437,7 @@ def main(args=None):
         reset_thread.start()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        spin_until_shutdown(executor.spin)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParamError as exc:  # an unknown or wrong-typed parameter: one line, nothing runs

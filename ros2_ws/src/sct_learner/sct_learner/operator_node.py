@@ -27,6 +27,7 @@ from std_srvs.srv import Trigger
 
 from sct_core.param_spec import Param, ParamError, argument_parser
 from sct_core.ros_params import declare_strict
+from sct_core.ros_shutdown import spin_until_shutdown
 
 from sct_learner.operator_ui import OperatorDesk, OperatorParams
 
@@ -178,7 +179,7 @@ def main(argv=None):
     node = None
     try:
         node = OperatorNode(argv=argv)
-        rclpy.spin(node)
+        spin_until_shutdown(lambda: rclpy.spin(node))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParamError as exc:  # an unknown or wrong-typed parameter: one line, nothing runs

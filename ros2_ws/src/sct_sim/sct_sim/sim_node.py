@@ -44,6 +44,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sct_core.param_spec import Param, ParamError, argument_parser
 from sct_core.ros_conversions import pose_to_se3, se3_to_pose
 from sct_core.ros_params import declare_strict
+from sct_core.ros_shutdown import spin_until_shutdown
 from sct_msgs.msg import EpisodeOutcome, RobotState
 from sct_msgs.srv import ResetRobot
 
@@ -266,7 +267,7 @@ def main(args=None):
     node = None
     try:
         node = SimNode(argv)
-        rclpy.spin(node)
+        spin_until_shutdown(lambda: rclpy.spin(node))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParamError as exc:  # an unknown or wrong-typed parameter: one line, nothing runs

@@ -34,6 +34,7 @@ from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2.errors import WriterError
 from sct_core.param_spec import Param, ParamError, argument_parser
 from sct_core.ros_params import declare_strict
+from sct_core.ros_shutdown import spin_until_shutdown
 
 from .typestore import GRAPH_TOPICS, normalize_msgtype
 from .writer import BagWriter, WriterParams, reliable_qos
@@ -224,8 +225,10 @@ def main(args=None):
             sys.exit(1)
         executor = make_executor(options.executor)
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        def spin():
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        spin_until_shutdown(spin)
         node.drain(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -43,8 +43,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import (ExternalShutdownException, ShutdownException,
-                              SingleThreadedExecutor)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.utilities import remove_ros_args
@@ -56,6 +55,7 @@ from std_srvs.srv import Trigger
 from sct_core.msg_poses import xyzquat_to_se3
 from sct_core.param_spec import ParamError, argument_parser, dataclass_params
 from sct_core.ros_params import declare_strict
+from sct_core.ros_shutdown import spin_until_shutdown
 from sct_core.ros_conversions import pose_to_se3, se3_to_pose
 from sct_sim.bridge.bridge_kinematics import KinematicsParams, ToolKinematics, robot_geometry
 from sct_sim.bridge.bridge_safety import (CommandClearance, SafetyFilter, SafetyParams, in_box,
@@ -604,10 +604,7 @@ def parse_args(argv):
 
 
 def _spin(executor) -> None:
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException, ShutdownException):
-        pass
+    spin_until_shutdown(executor.spin)
 
 
 def main(argv=None):
@@ -625,7 +622,7 @@ def main(argv=None):
         reset_thread.start()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        spin_until_shutdown(executor.spin)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as exc:

@@ -41,6 +41,7 @@ from std_srvs.srv import Trigger
 from sct_core.param_spec import Param, ParamError, argument_parser
 from sct_core.ros_conversions import pose_to_se3
 from sct_core.ros_params import declare_strict
+from sct_core.ros_shutdown import spin_until_shutdown
 from sct_sim import scene as scene_mod
 from sct_sim.pouring import PouringSim, SimParams
 
@@ -187,7 +188,7 @@ def main(argv=None):
         node = SimDriver(argv)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        spin_until_shutdown(executor.spin)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as exc:  # a bad parameter: one line, nothing runs
