@@ -5,7 +5,8 @@ condition      reward of one step (terms, summed)
 =============  ==============================================================================
 sct-shaped     ``k (d_{t-1} - d_t) - a^T R a`` + terminal (Eq. 5; Eq. 10-11 with k = 20, R = I,
                terminal +20 success, -20 collision; -20 spill, see below)
-sct-sparse     ``- a^T R a`` + terminal (Eq. 10-11 without the shaping term, -20 spill)
+sct-sparse     ``- a^T R a`` + terminal (Eq. 10-11 without the shaping term, R = 0.01 I,
+               -20 spill; R see below)
 shaped         Eq. 6-9: ``15 (j_{t-1} - j_t)`` (+0.2 when j_t <= 0.04 m) + r_tilt / 4 with
                Euler-angle changes of the thermos tip in the mug tip frame; terminal +200
 sparse         terminal only (+20 success, -20 collision, -20 spill: the paper says RL-Sparse
@@ -20,6 +21,20 @@ first, and without a penalty a spilled pour costs nothing the policy can tell fr
 The SCT conditions and RL-Sparse (the same function) give -20 for a spill; RL-Shaped keeps
 Eq. 9.  ``make_reward(condition, {'spill': 0.0})`` gives the paper's Eq. 11; bench/README.md
 measures both.
+
+The action cost of sct-sparse
+-----------------------------
+Eq. 10 has R = I for actions in the paper's units, which the paper does not give.  Here an
+action is the template input in [-1, 1] per axis (2.5 cm per step at 1), and a pour takes
+some 50-100 steps.  With R = I and the paper's discount 0.95, standing still (return 0) beats
+even the fastest successful pour in discounted return: about 25 steps of motion cost
+-sum 0.95^t |a|^2, roughly -7 to -15, against +20 * 0.95^T, under 2 for T >= 50.  So a correct
+learner stops moving before it ever sees a success (measured: every episode a timeout, the
+mean |a| falling towards 0, on every seed tried).  sct-sparse therefore uses R = 0.01 I
+(`SPARSE_ACTION_WEIGHTS`): the action cost of a whole 150-step episode at full input stays
+below 4.5, under the terminal reward, and still prefers smooth, short motions.  sct-shaped
+keeps R = I: its progress term pays for motion towards the goal.  `make_reward('sct-sparse',
+{'action_weights': [1, 1, 1]})` gives Eq. 10's R = I.
 
 The distance term at a state change
 -----------------------------------
@@ -43,6 +58,8 @@ import math
 from .geometry import distance3, parse_axis, rpy_in_frame, wrap_angle
 
 CONDITIONS = ('sct-shaped', 'sct-sparse', 'shaped', 'sparse')
+#: Diagonal of R in sct-sparse's action cost (see "The action cost of sct-sparse").
+SPARSE_ACTION_WEIGHTS = (0.01, 0.01, 0.01)
 
 
 def normalize_condition(condition):
@@ -336,7 +353,8 @@ def make_reward(condition, overrides=None, target_frame='mug_tip'):
     if condition == 'sct-shaped':
         return SctReward(_apply(SctParams(), overrides, condition), target_frame)
     if condition == 'sct-sparse':
-        return SctReward(_apply(SctParams(shaping=False), overrides, condition), target_frame)
+        return SctReward(_apply(SctParams(shaping=False, action_weights=SPARSE_ACTION_WEIGHTS),
+                                overrides, condition), target_frame)
     if condition == 'shaped':
         return ShapedReward(_apply(ShapedParams(), overrides, condition), target_frame)
     return SparseReward(_apply(SparseParams(), overrides, condition), target_frame)

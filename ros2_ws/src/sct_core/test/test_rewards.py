@@ -68,11 +68,16 @@ def test_sct_shaped_overrides():
 
 
 def test_sct_sparse_is_eq10_without_the_shaping_term():
+    # R = 0.01 I (see the module doc: with R = I standing still is optimal under gamma 0.95)
     r = make_reward('sct-sparse')
     assert r.names == ('action_cost', 'terminal')
-    assert terms(r) == pytest.approx({'action_cost': -0.54, 'terminal': 0.0})
+    assert terms(r) == pytest.approx({'action_cost': -0.0054, 'terminal': 0.0})
     assert terms(r, outcome=Outcome.SUCCESS)['terminal'] == 20.0
     assert terms(r, outcome=Outcome.COLLISION)['terminal'] == -20.0
+    paper = make_reward('sct-sparse', {'action_weights': [1.0, 1.0, 1.0]})
+    assert terms(paper) == pytest.approx({'action_cost': -0.54, 'terminal': 0.0})
+    # A whole episode at full input costs less than a success pays.
+    assert 150 * make_reward('sct-sparse').params.action_weights[0] * 3 < 20.0
 
 
 def test_sparse_is_terminal_only():
