@@ -16,7 +16,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sct_msgs.msg import EpisodeOutcome, RobotState, SctAction, SctStatus
 from sct_msgs.srv import ResetEpisode
 from sct_core.rewards import Outcome
+from std_msgs.msg import UInt32
 
+from sct_learner.bags.typestore import EPISODE_SAVED_TOPIC
 from sct_learner.envs import Transition
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -86,6 +88,10 @@ class GraphBackend:
         # Robot states are taken raw (never deserialized): only their arrival time matters.
         self.last_seen = {'/robot/state': None, '/sct/status': None}
         node.create_subscription(RobotState, '/robot/state', self._on_robot_state, QOS, raw=True)
+        # Episodes whose end the recorder has in its file (record_node: /bag/episode_saved).
+        self._saved: set[int] = set()
+        self._saved_sub = node.create_subscription(UInt32, EPISODE_SAVED_TOPIC,
+                                                   lambda msg: self._saved.add(msg.data), QOS)
 
     # -- message intake ------------------------------------------------------------------
     def _on_robot_state(self, _raw: bytes):
@@ -184,6 +190,9 @@ class GraphBackend:
         if self.pub.get_subscription_count() < len(
                 n.get_subscriptions_info_by_topic('/sct/action')):
             missing.append('this learner\'s /sct/action')
+        # The recorder's confirmations of saved episodes reach this learner.
+        if self._saved_sub.get_publisher_count() < 1:
+            missing.append(EPISODE_SAVED_TOPIC)
         return missing
 
     def _recorder_ready(self) -> bool:
@@ -216,6 +225,8 @@ class GraphBackend:
             raise GraphError(f'no /sct/status for episode {episode} step {step} within '
                              f'{self.step_timeout:.1f} s: {self.diagnose(since=sent)}')
         t = transition_from_status(self._statuses.pop(key))
+        if (t.terminated or t.truncated) and self._recorder_ok:
+            self._wait_saved(episode, sent)
         if t.outcome == 'aborted':
             # The engine gave up on the step: the robot did not answer its target in time.
             raise GraphError(f'sct_engine aborted episode {episode} at step {step}: '
@@ -223,6 +234,16 @@ class GraphBackend:
         if (t.terminated or t.truncated) and self.feedback == 'operator':
             t = self._with_operator_judgment(episode, step + 1, t)
         return t
+
+    def _wait_saved(self, episode: int, sent: float):
+        """Until the recorder says the episode's end is in the bag: what the learner then
+        stores, checkpoints and logs is in the bag too, whenever the recorder dies."""
+        if not self._spin_until(lambda: episode in self._saved, self.step_timeout):
+            raise GraphError(f'the bag recorder {self.recorder!r} did not confirm within '
+                             f'{self.step_timeout:.1f} s that the end of episode {episode} is '
+                             f'in the bag ({EPISODE_SAVED_TOPIC}); the episode is not logged: '
+                             f'{self.diagnose(since=sent)}')
+        self._saved.discard(episode)
 
     def _with_operator_judgment(self, episode: int, steps: int, t: Transition) -> Transition:
         """Wait for the person's judgment of this exact episode; never guess it."""

@@ -161,6 +161,45 @@ def test_sigkill_leaves_a_bag_with_the_completed_episodes(ros, ros_node, tmp_pat
     assert len(list(iter_messages(bag))) == len(kept)
 
 
+def test_the_recorder_confirms_an_episode_end_once_it_is_in_the_file(ros, ros_node, tmp_path):
+    # A flush period far longer than the test: only the flush at the terminal status can put
+    # the episode's end into the file before the confirmation.
+    from std_msgs.msg import UInt32
+    from sct_learner.bags.typestore import EPISODE_SAVED_TOPIC
+    node, executor = ros
+    bag = tmp_path / 'confirmed'
+    ros_node('sct_learner', 'record', '-o', str(bag), '--ros-args', '-p', 'flush_period:=600.0')
+    confirmed, in_file = [], {}
+
+    def on_saved(msg):
+        # What the file holds at the moment of the confirmation.
+        confirmed.append(msg.data)
+        in_file[msg.data] = [(m.episode, m.step, m.terminated or m.truncated)
+                             for _, _, m in iter_decoded(bag, ['/sct/status'])]
+    node.create_subscription(UInt32, EPISODE_SAVED_TOPIC, on_saved, QOS)
+    pubs = graph_publishers(node)
+    wait_matched(pubs)
+    wait_for(lambda: node.count_publishers(EPISODE_SAVED_TOPIC) == 1, 30,
+             what='the recorder to offer its confirmations')
+    messages = stream(episodes=2, max_steps=12, seed=4)
+    # Up to the terminal status of episode 1, not its outcome (whose arrival flushes too).
+    end = next(i for i, m in enumerate(messages) if m.topic == '/sct/status' and m.episode == 1
+               and (m.msg.terminated or m.msg.truncated))
+    publish(pubs, messages[:end + 1])
+    deadline = time.monotonic() + 20
+    while not confirmed and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+    assert confirmed == [1]
+    statuses = [m.msg for m in messages[:end + 1] if m.topic == '/sct/status']
+    assert in_file[1] == [(m.episode, m.step, m.terminated or m.truncated) for m in statuses]
+    assert in_file[1][-1][2]
+    publish(pubs, messages[end + 1:])
+    deadline = time.monotonic() + 20
+    while len(confirmed) < 2 and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+    assert confirmed == [1, 2]
+
+
 @pytest.mark.parametrize('options,topics,offset', [
     ((), tuple(GRAPH_TOPICS), 0.0),
     (('--rate', '3', '--topics', '/sct/status', '/sct/episode_outcome', '--start-offset',

@@ -8,10 +8,16 @@ subscribed at start with a reliable, keep-last `depth` QoS; further topics named
 their publishers.
 
 Durability: the bag is flushed (pending MCAP chunk closed and handed to the OS, metadata.yaml
-refreshed) every `flush_period` seconds, at every /sct/episode_outcome and whenever the
-pending chunk exceeds `chunk_bytes`.  A recorder killed with SIGKILL leaves a bag that opens
+refreshed) every `flush_period` seconds, at every /sct/episode_outcome, at every terminal
+/sct/status (the last step of an episode) and whenever the pending chunk exceeds
+`chunk_bytes`.  A recorder killed with SIGKILL leaves a bag that opens
 (`sct_learner.bags.open_bag`, `analyze`, `replay`) with every message up to the last flush.
 SIGINT / SIGTERM take the messages already delivered, then close the bag cleanly.
+
+After the flush at an episode's terminal status the recorder publishes the episode id on
+/bag/episode_saved (std_msgs/UInt32): the episode's end is then in the file.  The learner
+waits for it before it stores, checkpoints and logs the episode, so a recorder killed at any
+moment never leaves a logged episode whose end the bag lacks.
 """
 from __future__ import annotations
 
@@ -28,18 +34,21 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2.errors import WriterError
+from std_msgs.msg import UInt32
 from sct_core.param_spec import Param, ParamError, argument_parser
 from sct_core.ros_params import declare_strict
 from sct_core.ros_shutdown import spin_until_shutdown
 
-from .typestore import GRAPH_TOPICS, normalize_msgtype
+from .typestore import EPISODE_SAVED_TOPIC, GRAPH_TOPICS, normalize_msgtype
 from .writer import BagWriter, WriterParams, reliable_qos
 
 OUTCOME_TOPIC = '/sct/episode_outcome'
+STATUS_TOPIC = '/sct/status'
 
 
 def message_class(msgtype: str):
@@ -101,6 +110,7 @@ class Recorder(Node):
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+        self.saved_pub = self.create_publisher(UInt32, EPISODE_SAVED_TOPIC, qos)
         for topic, msgtype in GRAPH_TOPICS.items():
             self._subscribe(topic, msgtype, qos)
         extra = list(get('topics'))
@@ -122,6 +132,7 @@ class Recorder(Node):
         write = self.bag.write
         clock = self.get_clock()
         flush_now = topic == OUTCOME_TOPIC
+        status_cls = cls if topic == STATUS_TOPIC else None
 
         def on_message(data, topic=topic):
             write(topic, clock.now().nanoseconds, data)
@@ -129,6 +140,11 @@ class Recorder(Node):
             self.last_receive = time.monotonic()
             if flush_now:
                 self.bag.flush(metadata=False)
+            elif status_cls is not None:
+                status = deserialize_message(data, status_cls)
+                if status.terminated or status.truncated:
+                    self.bag.flush(metadata=False)
+                    self.saved_pub.publish(UInt32(data=status.episode))
 
         # Only the 'matched' event: with rclpy's EventsExecutor (Jazzy) a 'message_lost'
         # handler can deadlock in take_data under load.

@@ -23,6 +23,10 @@ GRAPH_TOPICS: dict[str, str] = {
     '/sct/episode_outcome': 'sct_msgs/msg/EpisodeOutcome',
 }
 
+#: Where the recorder confirms (std_msgs/UInt32, the episode id) that an episode's terminal
+#: status is in the bag file; the learner waits for it before it logs the episode.
+EPISODE_SAVED_TOPIC = '/bag/episode_saved'
+
 _TYPE_RE = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)/(msg/)?([A-Za-z][A-Za-z0-9_]*)$')
 
 
