@@ -39,7 +39,7 @@ class EpisodeProgress:
         from tqdm import tqdm
         self.records = list(done)
         self.window = window
-        self.steps0 = self.records[-1].steps_total if self.records else 0
+        self.steps = 0      # steps of the episodes finished in this session, all runs
         self.t0 = time.monotonic()
         self.bar = tqdm(total=total, initial=len(self.records), unit='ep', desc=desc,
                         dynamic_ncols=True, disable=not enabled, position=position, file=file,
@@ -55,8 +55,9 @@ class EpisodeProgress:
                 'collision': sum(bool(r.collision) for r in last) / n}
 
     def steps_per_second(self) -> float:
-        steps = (self.records[-1].steps_total if self.records else 0) - self.steps0
-        return steps / max(1e-9, time.monotonic() - self.t0)
+        # Summed over the episodes, not read from steps_total: that counts per run, and the
+        # records of several runs interleave here (it went negative).
+        return self.steps / max(1e-9, time.monotonic() - self.t0)
 
     def _postfix(self):
         r = self.rates()
@@ -66,6 +67,7 @@ class EpisodeProgress:
 
     def update(self, record: EpisodeRecord):
         self.records.append(record)
+        self.steps += int(record.length)
         self._postfix()
         self.bar.update(1)
 

@@ -42,6 +42,16 @@ def test_progress_shows_the_windowed_rates_of_the_run():
     assert 'steps/s' in shown[-1]
 
 
+def test_steps_per_second_counts_this_sessions_episodes_of_every_run():
+    # Two resumed runs whose records interleave: run A at 1000 steps, run B at 100.
+    bar = EpisodeProgress(10, [record(9, 'success', 1000)], file=io.StringIO())
+    bar.update(record(3, 'timeout', 110))      # run B's next episode (10 steps)
+    bar.update(record(10, 'timeout', 1010))    # run A's
+    assert bar.steps == 20
+    assert bar.steps_per_second() > 0
+    bar.close()
+
+
 def test_follower_returns_each_complete_record_once(tmp_path):
     path = tmp_path / 'episodes.jsonl'
     follower = LogFollower(path)
