@@ -7,6 +7,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 
 from sct_core.param_spec import ParamError
+from sct_core.ros_shutdown import spin_until_shutdown
 
 
 def node_main(executable: str, description: str, params, make_node, argv=None) -> int:
@@ -29,7 +30,7 @@ def spin_node(make_node, argv) -> int:
     node = None
     try:
         node = make_node()
-        rclpy.spin(node)
+        spin_until_shutdown(lambda: rclpy.spin(node))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParamError as exc:
