@@ -526,11 +526,13 @@ def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg:
         if len(run.log.records) < cfg.episodes:
             model = make_model(env, run, resume)
             callback = EpisodeCallback(run, time.monotonic(), on_episode)
-            if demos and not run.log.records and not (run.dir / 'demos.json').exists():
+            fresh_model = not (resume and run.has_checkpoint())
+            if demos and fresh_model:
                 callback.held = add_demos(model, run, *demos)
                 callback.release_at = run.sac.learning_starts
-            elif (run.dir / 'demos.json').exists():
-                # a resumed run that started from demonstrations goes on as it began
+            elif demos or (run.dir / 'demos.json').exists():
+                # a run resumed from a checkpoint that holds the demonstrations goes on as it
+                # began
                 if model.num_timesteps < run.sac.learning_starts:
                     callback.held = hold_policy(model)
                     callback.release_at = run.sac.learning_starts
