@@ -162,7 +162,9 @@ def test_recorded_demos_load_with_their_steps_and_the_runs_rewards(demo_bag):
     sent = [list(m.action) for _, _, m in iter_decoded(bag, ['/sct/action'])]
     assert np.allclose([t[1] for t in shaped], np.clip(sent, -1, 1), atol=1e-6)
     sparse = all_transitions(demos, replay_engine('sct-sparse'))
-    expected = [-float(np.sum(np.square(t[1].astype(float)))) +
+    from sct_core.rewards import action_cost, make_reward
+    weights = make_reward('sct-sparse').params.action_weights or None
+    expected = [-action_cost(t[1].astype(float).tolist(), weights) +
                 (20.0 if t[4] and d_out == 'success' else -20.0 if t[4] else 0.0)
                 for t, d_out in zip(sparse, [d.outcome for d in demos for _ in range(d.length)])]
     assert [t[2] for t in sparse] == pytest.approx(expected, abs=1e-5)

@@ -46,7 +46,9 @@ def test_replayed_demos_give_the_rewards_the_engine_gave_online(shaped_demos):
 def test_a_sparse_run_gets_the_sparse_reward_of_the_same_episodes(shaped_demos):
     demos, _ = shaped_demos
     sparse = demo_transitions(demos[0], replay_engine('sct-sparse'))
-    expected = [-float(np.sum(np.square(t[1].astype(float)))) for t in sparse]
+    from sct_core.rewards import action_cost, make_reward
+    weights = make_reward('sct-sparse').params.action_weights or None   # sct-sparse's R
+    expected = [-action_cost(t[1].astype(float).tolist(), weights) for t in sparse]
     expected[-1] += 20.0                        # the success's terminal reward
     assert [t[2] for t in sparse] == pytest.approx(expected, abs=1e-6)
     # the next observation of a step is the observation of the next step

@@ -1,0 +1,86 @@
+"""Per seed: episodes to the success threshold with demonstrations against without.
+
+    python bench/compare_demos.py bench/results/demos/results.json \
+        --without sct-shaped=bench/results/fig5/results.json \
+        --without sct-sparse=/path/to/runs/bench/fig5 --out bench/results/demos/comparison.md
+
+`--without CONDITION=PATH`: the runs without demonstrations of that condition, either an
+experiment's results.json or its --out folder (then every <condition>-s<seed>/episodes.jsonl is
+read, finished or not: a run still under way counts as "not yet, after N episodes").  The
+threshold and window are those of the demonstration experiment.  Prints and writes a Markdown
+table; "at most half" is the issue's target (with demos <= half of without, per seed and in the
+mean).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / 'ros2_ws/src/sct_learner'))
+
+from sct_learner.plots import episodes_to_rate  # noqa: E402
+
+
+def outcomes_without(path: pathlib.Path, condition: str) -> dict:
+    """{seed: outcomes} of the runs without demonstrations."""
+    if path.is_file():
+        runs = json.loads(path.read_text())['conditions'].get(condition, {})
+        return {int(s): r['outcomes'] for s, r in runs.items()}
+    out = {}
+    for log in sorted(path.glob(f'{condition}-s*/episodes.jsonl')):
+        seed = int(log.parent.name.rsplit('-s', 1)[1])
+        out[seed] = [json.loads(line)['outcome'] for line in log.read_text().splitlines()
+                     if line.strip()]
+    return out
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('results', type=pathlib.Path, help='results.json of the demo experiment')
+    p.add_argument('--without', action='append', default=[], metavar='CONDITION=PATH')
+    p.add_argument('--out', type=pathlib.Path)
+    args = p.parse_args(argv)
+    res = json.loads(args.results.read_text())
+    threshold, window, budget = res['threshold'], res['window'], res['episodes']
+    demos = res.get('variant', {}).get('demos', 0)
+    without = {}
+    for item in args.without:
+        cond, sep, path = item.partition('=')
+        if not sep:
+            p.error(f'--without expects CONDITION=PATH, got {item!r}')
+        without[cond] = outcomes_without(pathlib.Path(path), cond)
+    lines = [f'| condition | seed | with {demos} demonstrations: episodes to {threshold:.2f} '
+             f'(budget {budget}) | successes in the first {budget} | collisions | without: '
+             f'episodes to {threshold:.2f} | without: successes in the first {budget} | at most '
+             f'half |', '|---|---|---|---|---|---|---|---|']
+    for cond, runs in res['conditions'].items():
+        for seed, r in runs.items():
+            o = r['outcomes']
+            reached = episodes_to_rate(o, threshold, window)
+            base = without.get(cond, {}).get(int(seed))
+            if base is None:
+                base_text, base_succ, half = '-', '-', '-'
+            else:
+                b = episodes_to_rate(base, threshold, window)
+                base_text = str(b) if b is not None else f'not yet ({len(base)} episodes)'
+                base_succ = str(base[:budget].count('success'))
+                if reached is None:
+                    half = 'no'
+                elif b is None:
+                    half = 'yes' if reached <= len(base) / 2 else 'unknown'
+                else:
+                    half = 'yes' if reached <= b / 2 else 'no'
+            lines.append(f'| {cond} | {seed} | {reached if reached is not None else "not reached"}'
+                         f' | {o[:budget].count("success")} | {o.count("collision")} | '
+                         f'{base_text} | {base_succ} | {half} |')
+    text = '\n'.join(lines) + '\n'
+    print(text)
+    if args.out:
+        args.out.write_text(text)
+
+
+if __name__ == '__main__':
+    main()
