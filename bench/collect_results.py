@@ -100,7 +100,7 @@ def main(argv=None):
     runs = []
     for run in sorted(d for d in src.iterdir() if (d / 'episodes.jsonl').exists()):
         (dst / 'runs' / run.name).mkdir(parents=True, exist_ok=True)
-        for name in ('episodes.jsonl', 'config.yaml', 'result.json'):
+        for name in ('episodes.jsonl', 'config.yaml', 'result.json', 'demos.json'):
             if (run / name).exists():
                 shutil.copy2(run / name, dst / 'runs' / run.name / name)
         runs.append(str(run))
