@@ -68,7 +68,9 @@ def main(argv=None):
                 base_text = str(b) if b is not None else f'not yet ({len(base)} episodes)'
                 base_succ = str(base[:budget].count('success'))
                 if reached is None:
-                    half = 'no'
+                    # not reached within the budget: a miss only if the budget was enough
+                    limit = b / 2 if b is not None else None
+                    half = 'no' if limit is not None and len(o) >= limit else 'not known'
                 elif b is None:
                     half = 'yes' if reached <= len(base) / 2 else 'unknown'
                 else:
