@@ -137,7 +137,7 @@ def test_realtime_bringup_has_the_papers_timing_and_waits_quietly_for_the_operat
                          r"\((step limit reached|the robot reported \w+)\); waiting for the "
                          r"operator's judgment", out), out
         assert re.search(rf"\[sct_engine\]: episode {episode} ended after {r['length']} steps: "
-                         r"\w+ \((step limit {MAX_STEPS} of sct_engine|robot: .+)\)", out), out
+                         rf"\w+ \((step limit {MAX_STEPS} of sct_engine|robot: .+)\)", out), out
     # The final state streamed while the episodes waited is expected: no warning about it.
     engine_warnings = [x for x in console.splitlines()
                        if x.startswith('[engine]') and ('[WARN]' in x or '[ERROR]' in x)]
