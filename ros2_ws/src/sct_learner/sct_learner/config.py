@@ -45,7 +45,13 @@ class SacConfig:
     """Torch device for the networks."""
     torch_threads: int = 1
     """CPU threads of torch.  One is fastest for these small networks: more threads spin
-    against the sim and the other nodes for the same cores (measured 15x slower with 2)."""
+    against the sim and the other nodes for the same cores (measured 15x slower with 2).
+    With overlap, the actor and the learner thread each run their own torch work on it."""
+    overlap: bool = False
+    """Actor / learner split: gradient steps run in a learner thread while the robot executes
+    the next train_freq steps; the actor gets the learner's weights after every round, one
+    round (train_freq steps, gradient_steps updates) behind sequential SAC.  Off: SB3's
+    sequential schedule, bit-identical between the in-process backend and the graph."""
 
     def hidden(self, condition: str) -> int:
         """Width of the hidden layers for a condition (SCT conditions use the smaller net)."""

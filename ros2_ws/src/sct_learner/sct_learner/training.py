@@ -29,6 +29,7 @@ from sct_learner import graph
 from sct_learner.config import SacConfig, TrainConfig, from_mapping
 from sct_learner.envs import SctGymEnv
 from sct_learner.episode_log import EpisodeLog, EpisodeRecord
+from sct_learner.overlapped import OverlappedSAC, buffer_lock, join_learner
 from sct_learner.plots import episodes_to_rate, plot_learning_curves
 
 
@@ -182,7 +183,8 @@ class EpisodeCallback(BaseCallback):
     def _take_back_copy(self):
         if self._rewind is not None:
             buf = self.model.replay_buffer
-            buf.pos, buf.full = self._rewind
+            with buffer_lock(buf):
+                buf.pos, buf.full = self._rewind
             self._rewind = None
 
     def store(self, transition):
@@ -198,6 +200,7 @@ class EpisodeCallback(BaseCallback):
     def drop_unlogged(self):
         """Take the transitions of an episode cut short (not in the log) back out of the
         buffer, so that a checkpoint holds exactly the logged episodes' transitions."""
+        join_learner(self.model)
         self._take_back_copy()
         n, self.unlogged = self.unlogged, 0
         if n:
@@ -230,6 +233,9 @@ class EpisodeCallback(BaseCallback):
                    **{k: s[k] for k in ('detail', 'balls') if k in s}})
         done = len(log.records) + 1
         if cfg.checkpoint_every and done % cfg.checkpoint_every == 0:
+            # Between episodes: with the overlapped learner, its round (a few gradient steps)
+            # finishes first, so the checkpoint holds one consistent set of weights.
+            join_learner(self.model)
             self.run.save_checkpoint(self.model, record)
         log.append(record)
         rate = log.success_rate(cfg.stop_window)
@@ -260,14 +266,15 @@ def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
     if run.sac.torch_threads > 0:
         torch.set_num_threads(run.sac.torch_threads)
     tb = str(run.dir / 'tensorboard') if run.train.tensorboard else None
+    algorithm = OverlappedSAC if run.sac.overlap else SAC
     if resume and run.has_checkpoint():
-        model = SAC.load(run.checkpoint_model, env=env, device=run.sac.device,
+        model = algorithm.load(run.checkpoint_model, env=env, device=run.sac.device,
                          tensorboard_log=tb)
         buffer = run.ckpt_dir / 'replay_buffer.pkl'
         if buffer.exists():
             model.load_replay_buffer(buffer)
     else:
-        model = SAC('MlpPolicy', env, seed=run.train.seed, tensorboard_log=tb, verbose=0,
+        model = algorithm('MlpPolicy', env, seed=run.train.seed, tensorboard_log=tb, verbose=0,
                     **run.sac.sb3_kwargs(run.train.condition))
     # SB3's own logger set-up writes into a new SB3-<date> folder of the system's temporary
     # directory when TensorBoard is off; a run writes only into its own folder.
