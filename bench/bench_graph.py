@@ -1,48 +1,127 @@
 """Graph overhead: SAC training steps per second through the ROS graph vs in process.
 
-Both halves run in this one invocation on the same machine with the same settings: first the
+Every figure comes from this one invocation on the same machine with the same settings: the
 in-process backend (sim + engine library, no DDS), then the ROS graph (sct_engine and sim as
-separate processes, the learner here talking DDS).  Prints both figures and their ratio
-(goal: graph / in-process >= 0.8).
+separate processes, the learner here talking DDS).  Prints each figure and its ratio to the
+in-process one (goal: graph / in-process >= 0.9 in the sequential, bit-identical mode).
 
-    make bench-graph                     # 3000 steps each, learning from step 1000
+    make bench-graph                     # 5000 steps each, learning from step 1000
     python bench/bench_graph.py --steps 1500 --learning-starts 500
+    python bench/bench_graph.py --profile runs/bench-graph/profile   # py-spy of every process
+
+With --profile, py-spy samples the learner (this process), sct_engine and sim during the graph
+run and writes, per process, the collapsed stacks (<proc>.txt) and a summary (summary.txt: CPU
+seconds per step, the functions with the most own time, the callers with the most inclusive
+time).  Timings under the profiler are slower than without it.
 """
 import argparse
+import collections
 import os
+import pathlib
+import signal
+import subprocess
 import sys
 import time
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
-def train_steps(env, steps, learning_starts, seed):
+def train_steps(env, steps, learning_starts, seed, overlap=False):
     import dataclasses
     import torch
     from stable_baselines3 import SAC
     from sct_learner.config import SacConfig
+    from sct_learner.overlapped import OverlappedSAC
     sac = dataclasses.replace(SacConfig(), learning_starts=learning_starts, buffer_size=100_000)
     torch.set_num_threads(sac.torch_threads)
-    model = SAC('MlpPolicy', env, seed=seed, verbose=0, **sac.sb3_kwargs('sct-shaped'))
+    algorithm = OverlappedSAC if overlap else SAC
+    model = algorithm('MlpPolicy', env, seed=seed, verbose=0, **sac.sb3_kwargs('sct-shaped'))
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     return steps / (time.perf_counter() - t0)
 
 
+class Profiler:
+    """py-spy recording a set of processes (label -> pid) until stop()."""
+
+    RATE = 200
+
+    def __init__(self, out: pathlib.Path, pids: dict):
+        import shutil
+        exe = shutil.which('py-spy')
+        if exe is None:
+            raise SystemExit('--profile needs py-spy (make setup installs it)')
+        out.mkdir(parents=True, exist_ok=True)
+        self.out = out
+        self.procs = {}
+        for label, pid in pids.items():
+            self.procs[label] = subprocess.Popen(
+                [exe, 'record', '--pid', str(pid), '--rate', str(self.RATE), '--format', 'raw',
+                 '--nonblocking', '--output', str(out / f'{label}.txt')],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(1.0)  # py-spy attaches
+
+    def stop(self, steps: int) -> str:
+        for proc in self.procs.values():
+            proc.send_signal(signal.SIGINT)
+        for proc in self.procs.values():
+            proc.wait(30)
+        text = '\n'.join(summarize(self.out / f'{label}.txt', label, steps, self.RATE)
+                         for label in self.procs)
+        (self.out / 'summary.txt').write_text(text)
+        return text
+
+
+def summarize(path: pathlib.Path, label: str, steps: int, rate: int, top: int = 12) -> str:
+    """Own and inclusive time per function of py-spy's collapsed stacks, per RL step."""
+    if not path.exists():
+        return f'== {label}: no profile written'
+    own, incl = collections.Counter(), collections.Counter()
+    total = 0
+    for line in path.read_text().splitlines():
+        stack, _, count = line.rpartition(' ')
+        if not stack:
+            continue
+        n = int(count)
+        total += n
+        frames = [f.split(' (')[0] + ' (' + f.split(' (')[-1].split('/')[-1]
+                  if ' (' in f else f for f in stack.split(';')]
+        own[frames[-1]] += n
+        for f in set(frames):
+            incl[f] += n
+    per_step = lambda n: f'{1e6 * n / rate / steps:7.1f} us/step'  # noqa: E731
+    lines = [f'== {label}: {total / rate:.1f} s of samples (active threads), '
+             f'{per_step(total).strip()} over {steps} steps',
+             '  own time:']
+    lines += [f'    {per_step(n)}  {f}' for f, n in own.most_common(top)]
+    lines.append('  inclusive time:')
+    lines += [f'    {per_step(n)}  {f}' for f, n in incl.most_common(top)]
+    return '\n'.join(lines)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    p.add_argument('--steps', type=int, default=3000)
+    p.add_argument('--steps', type=int, default=5000)
     p.add_argument('--learning-starts', type=int, default=1000)
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--logs', default='runs/bench-graph/logs', help="folder of the nodes' logs")
+    p.add_argument('--profile', default='', metavar='DIR',
+                   help='record every process of the sequential graph run with py-spy into DIR')
+    p.add_argument('--no-overlap', action='store_true',
+                   help='measure only the sequential mode')
     args = p.parse_args()
+    if args.steps <= args.learning_starts:
+        p.error(f'--steps ({args.steps}) must exceed --learning-starts ({args.learning_starts})')
+    overlap_modes = (False,) if args.no_overlap else (False, True)
 
     from sct_learner.envs import InProcessBackend, SctGymEnv
-    inproc = train_steps(SctGymEnv(InProcessBackend('sct-shaped'), scene_seed=lambda e: e),
-                         args.steps, args.learning_starts, args.seed)
-    print(f'in-process: {inproc:.1f} steps/s', flush=True)
+    inproc = {}
+    for overlap in overlap_modes:
+        inproc[overlap] = train_steps(
+            SctGymEnv(InProcessBackend('sct-shaped'), scene_seed=lambda e: e),
+            args.steps, args.learning_starts, args.seed, overlap)
+        print(f'in-process, {MODE[overlap]}: {inproc[overlap]:.1f} steps/s', flush=True)
 
-    import pathlib
     import rclpy
     from sct_learner.bringup import Console, Graph, wait_ready
     from sct_learner.graph import GraphOptions, graph_nodes, ready_conditions
@@ -52,23 +131,49 @@ def main():
     opts = GraphOptions(run='bench-graph', record=False)
     logs = pathlib.Path(args.logs)
     graph = Graph(sink=Console(logs))
+    over_graph = {}
+    summary = None
     try:
-        for spec in graph_nodes(opts)[:-1]:
-            graph.start_node(spec)
+        children = [graph.start_node(spec) for spec in graph_nodes(opts)[:-1]]
         wait_ready(graph, *ready_conditions(opts), 60)
         rclpy.init()
-        node = rclpy.create_node('bench_graph_learner')
-        env = SctGymEnv(GraphBackend(node, 3), scene_seed=lambda e: e)
-        over_graph = train_steps(env, args.steps, args.learning_starts, args.seed)
-        env.close()
-        node.destroy_node()
+        first_episode = 1
+        for overlap in overlap_modes:
+            node = rclpy.create_node(f'bench_graph_learner_{MODE[overlap]}')
+            env = SctGymEnv(GraphBackend(node, 3), first_episode=first_episode,
+                            scene_seed=lambda e: e - first_episode + 1)
+            profile = None
+            if args.profile and not overlap:
+                pids = {'learner': os.getpid(), **{c.label: c.proc.pid for c in children}}
+                profile = Profiler(pathlib.Path(args.profile), pids)
+            over_graph[overlap] = train_steps(env, args.steps, args.learning_starts, args.seed,
+                                              overlap)
+            if profile is not None:
+                summary = profile.stop(args.steps)
+            first_episode = env.next_episode
+            env.close()
+            node.destroy_node()
+            under = ' (under the profiler)' if profile else ''
+            print(f'graph, {MODE[overlap]}: {over_graph[overlap]:.1f} steps/s{under}',
+                  flush=True)
         rclpy.try_shutdown()
     finally:
         graph.stop()
-    print(f'graph:      {over_graph:.1f} steps/s', flush=True)
-    print(f'graph / in-process: {over_graph / inproc:.3f} (goal >= 0.8)')
+    print(f'sequential graph / in-process: {over_graph[False] / inproc[False]:.3f} '
+          f'(goal >= 0.9)')
+    if True in over_graph:
+        print(f'overlapped graph / sequential in-process: '
+              f'{over_graph[True] / inproc[False]:.3f} (goal >= 1.2)')
+        print(f'overlapped in-process / sequential in-process: '
+              f'{inproc[True] / inproc[False]:.3f}')
     print(f'node logs: {logs}/<node>.log')
+    if summary is not None:
+        print(summary)
+        print(f'profiles: {args.profile}/<process>.txt (py-spy collapsed stacks)')
     return 0
+
+
+MODE = {False: 'sequential', True: 'overlapped'}
 
 
 if __name__ == '__main__':
