@@ -36,7 +36,7 @@ import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -46,6 +46,7 @@ from sct_msgs.srv import ResetEpisode, ResetRobot
 from .engine import CLAMPED, REJECTED, SctEngine, sanitize_action
 from .geometry import Scene
 from .loader import load_template
+from .node_spin import spin_with_reset_thread
 from .param_spec import Param, ParamError, argument_parser
 from .rewards import Events, Outcome, make_reward
 from .ros_conversions import pose_to_se3, se3_to_pose
@@ -156,8 +157,8 @@ class SctEngineNode(Node):
         self._timer.cancel()
 
         # The reset service blocks while it waits for /robot/reset, so it lives on a node of
-        # its own, spun by its own thread (see main): the stepping path keeps a lean
-        # single-threaded executor, which costs far less per message than a multi-threaded one.
+        # its own, spun by its own thread (sct_core.node_spin): the stepping path keeps the
+        # events executor, which costs far less per message than a multi-threaded one.
         # The forwarded /robot/reset call is answered on the main executor while the service
         # callback waits on the reset thread.
         self._reset_client = self.create_client(ResetRobot, '/robot/reset')
@@ -416,30 +417,15 @@ def parse_args(argv):
     return parser.parse_args(argv)
 
 
-def _spin_quietly(executor):
-    try:
-        executor.spin()
-    except ExternalShutdownException:
-        pass
-
-
 def main(args=None):
     argv = sys.argv if args is None else args
     parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     rclpy.init(args=argv)
     node = None
-    resets = reset_thread = None
     code = 0
     try:
         node = SctEngineNode(argv)
-        resets = SingleThreadedExecutor()
-        resets.add_node(node.reset_node)
-        reset_thread = threading.Thread(target=_spin_quietly, args=(resets,),
-                                        name='reset_episode')
-        reset_thread.start()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        spin_with_reset_thread(node, node.reset_node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParamError as exc:  # an unknown or wrong-typed parameter: one line, nothing runs
@@ -449,13 +435,6 @@ def main(args=None):
         get_logger('sct_engine').fatal(str(exc))
         code = 1
     finally:
-        # The reset thread must be stopped and joined before the nodes and the context go:
-        # a thread still inside its executor's wait at interpreter exit aborts the process
-        # (std::terminate, exit 134).
-        if resets is not None:
-            resets.shutdown(timeout_sec=5.0)
-        if reset_thread is not None:
-            reset_thread.join(timeout=5.0)
         if node is not None:
             node.reset_node.destroy_node()
             node.destroy_node()

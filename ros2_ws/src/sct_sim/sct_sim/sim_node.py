@@ -29,6 +29,7 @@ too (the arm holds its previous target) and the reason is in RobotState.event_de
 from __future__ import annotations
 
 import sys
+import threading
 
 import numpy as np
 import rclpy
@@ -43,6 +44,7 @@ from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sct_core.param_spec import Param, ParamError, argument_parser
 from sct_core.ros_conversions import pose_to_se3, se3_to_pose
+from sct_core.node_spin import spin_with_reset_thread
 from sct_core.ros_params import declare_strict
 from sct_msgs.msg import EpisodeOutcome, RobotState
 from sct_msgs.srv import ResetRobot
@@ -112,7 +114,12 @@ class SimNode(Node):
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', qos)
         self.outcome_pub = self.create_publisher(EpisodeOutcome, '/sct/episode_outcome', qos)
         self.create_subscription(PoseStamped, '/robot/target_pose', self._on_target, qos)
-        self.create_service(ResetRobot, '/robot/reset', self._on_reset)
+        # The reset service on a node of its own with its own thread (sct_core.node_spin), so
+        # the stepping path runs on the events executor; the lock keeps a reset and a step (or
+        # a real-time tick) from touching the sim at the same time.
+        self._lock = threading.Lock()
+        self.reset_node = rclpy.create_node('sim_reset', context=self.context)
+        self.reset_node.create_service(ResetRobot, '/robot/reset', self._on_reset)
         # The scene in 3-D (/scene/markers), drawn once per RL step of simulated time.
         self.markers = ScenePublisher(self, SceneMarkers(
             self.sim.kinematics, iiwa14_geometry(self.sim.kinematics), self.sim.obstacles),
@@ -186,6 +193,10 @@ class SimNode(Node):
         return pose, ''
 
     def _on_target(self, msg):
+        with self._lock:
+            self._step_to(msg)
+
+    def _step_to(self, msg):
         if self.episode is None:
             self.targets_dropped += 1
             self.get_logger().warning('target before the first /robot/reset: dropped',
@@ -212,11 +223,16 @@ class SimNode(Node):
             self._publish(obs)
 
     def _on_tick(self):
-        if self.episode is None:
-            return
-        self._publish(self.sim.advance(1))
+        with self._lock:
+            if self.episode is None:
+                return
+            self._publish(self.sim.advance(1))
 
     def _on_reset(self, request, response):
+        with self._lock:
+            return self._reset(request, response)
+
+    def _reset(self, request, response):
         if self.episode is not None and not self.judged:
             self._publish_outcome(EpisodeOutcome.OUTCOME_ABORTED,
                                   f'reset to episode {request.episode} before the end',
@@ -251,7 +267,7 @@ def main(args=None):
     node = None
     try:
         node = SimNode(argv)
-        rclpy.spin(node)
+        spin_with_reset_thread(node, node.reset_node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParamError as exc:  # an unknown or wrong-typed parameter: one line, nothing runs
@@ -262,6 +278,7 @@ def main(args=None):
         raise SystemExit(1)
     finally:
         if node is not None:
+            node.reset_node.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
 
