@@ -52,6 +52,9 @@ def parse_args(argv):
     p.add_argument('--stop', action='store_true',
                    help='stop a run once it reaches the threshold (shorter, curves end early)')
     p.add_argument('--learning-starts', type=int, default=None, help='SAC learning_starts')
+    p.add_argument('--overlap', action='store_true',
+                   help='train with the overlapped actor / learner split (SacConfig.overlap): '
+                        'gradient steps in a learner thread, weights one round late')
     p.add_argument('--random-episodes', type=int, default=0, metavar='N',
                    help='also run N episodes per seed of a uniformly random policy through the '
                         'same task (no learning), the reference every learning result is '
@@ -130,6 +133,12 @@ def run_graph(cfg: TrainConfig, sac: SacConfig, resume: bool, variant=None):
     argv = [sys.executable, '-m', 'sct_learner.bringup', '--condition', cfg.condition,
             '--seed', str(cfg.seed), '--runs-dir', cfg.runs_dir, '--no-record']
     argv += ['--resume', cfg.run] if resume else ['--run', cfg.run]
+    if sac.overlap:
+        # bringup takes SAC settings from a learner file (its own --ros-args are not passed on).
+        learner_file = pathlib.Path(cfg.runs_dir) / f'{cfg.run}.learner.yaml'
+        learner_file.parent.mkdir(parents=True, exist_ok=True)
+        learner_file.write_text('sac:\n  overlap: true\n')
+        argv += ['--config', str(learner_file)]
     argv += ['--', '--episodes', str(cfg.episodes), '--no-progress',
              '--stop-success-rate', str(cfg.stop_success_rate),
              '--learning-starts', str(sac.learning_starts)]
@@ -273,8 +282,9 @@ def main(argv=None):
                               runs_dir=str(out), run=f'{cond}-s{seed}', progress=False,
                               stop_window=args.window,
                               stop_success_rate=args.threshold if args.stop else 0.0)
-            sac = SacConfig() if args.learning_starts is None else \
-                dataclasses.replace(SacConfig(), learning_starts=args.learning_starts)
+            sac = SacConfig(overlap=args.overlap)
+            if args.learning_starts is not None:
+                sac = dataclasses.replace(sac, learning_starts=args.learning_starts)
             jobs.append((cond, seed, cfg, sac))
 
     say = print
