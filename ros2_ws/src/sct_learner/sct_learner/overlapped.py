@@ -29,32 +29,8 @@ import copy
 import threading
 
 from stable_baselines3 import SAC
-from stable_baselines3.common.buffers import ReplayBuffer
 
-
-class LockedReplayBuffer(ReplayBuffer):
-    """ReplayBuffer whose add and sample hold a lock, for one writer and one sampling thread."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.lock = threading.Lock()
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state.pop('lock', None)
-        return state
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self.lock = threading.Lock()
-
-    def add(self, *args, **kwargs):
-        with self.lock:
-            super().add(*args, **kwargs)
-
-    def sample(self, *args, **kwargs):
-        with self.lock:
-            return super().sample(*args, **kwargs)
+from sct_learner.buffers import LockedReplayBuffer
 
 
 def buffer_lock(buffer):
@@ -119,10 +95,7 @@ class OverlappedSAC(SAC):
         """A buffer of a run or checkpoint of sequential SAC gets the lock."""
         buf = self.replay_buffer
         if buf is not None and not isinstance(buf, LockedReplayBuffer):
-            if type(buf) is not ReplayBuffer:
-                raise ValueError(f'overlap needs a plain ReplayBuffer, got {type(buf).__name__}')
-            buf.__class__ = LockedReplayBuffer
-            buf.lock = threading.Lock()
+            LockedReplayBuffer.adopt(buf)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """Called by SB3 after each collected round: hand over the previous round's weights,

@@ -24,10 +24,10 @@ from typing import Callable, Optional
 import numpy as np
 import yaml
 from stable_baselines3 import SAC
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sct_learner import graph
+from sct_learner.buffers import MarkedReplayBuffer  # checkpoints may name it here
 from sct_learner.config import SacConfig, TrainConfig, from_mapping
 from sct_learner.envs import SctGymEnv
 from sct_learner.episode_log import EpisodeLog, EpisodeRecord
@@ -141,57 +141,6 @@ def episode_record(s: dict, cfg: TrainConfig, log: EpisodeLog, wall_time: float)
                'constraint_counts': s.get('constraint_counts', {}),
                'judge': s.get('judge', 'sim' if cfg.feedback == 'sim' else 'operator'),
                **{k: s[k] for k in ('detail', 'balls') if k in s}})
-
-
-class MarkedReplayBuffer(ReplayBuffer):
-    """SB3's replay buffer, with who chose each stored action: ``person[i]`` is True for a
-    transition a person drove (a demonstration or an intervention step).
-
-    During an intervention the robot executes the person's command, not the policy's sample:
-    a step whose info carries ``executed_action`` (SctGymEnv) stores that action.
-
-    ``person_fraction`` of every minibatch is drawn from the person's transitions while there
-    are any (the rest uniformly from the whole buffer), as HIL-SERL samples its demonstration
-    and online buffers half and half: a few demonstrations would otherwise be a vanishing
-    share of the batches once the policy's own transitions pile up.
-    """
-
-    def __init__(self, *args, person_fraction: float = 0.0, **kwargs):
-        super().__init__(*args, **kwargs)
-        if not 0.0 <= person_fraction <= 1.0:
-            raise ValueError(f'person_fraction must be in [0, 1], got {person_fraction}')
-        self.person_fraction = float(person_fraction)
-        self.person = np.zeros(self.buffer_size, dtype=bool)
-        self._person_index = (None, None)   # ((pos, full), indices of the person's ones)
-
-    def sample(self, batch_size: int, env=None):
-        n = self.buffer_size if self.full else self.pos
-        k = int(round(self.person_fraction * batch_size))
-        if k == 0 or n == 0:
-            return super().sample(batch_size, env=env)
-        key = (self.pos, self.full)
-        if self._person_index[0] != key:   # the buffer changed (an add, or a rewind)
-            self._person_index = (key, np.flatnonzero(self.person[:n]))
-        people = self._person_index[1]
-        if len(people) == 0:
-            return super().sample(batch_size, env=env)
-        # SB3's own sampling draws from numpy's global generator, which SB3 seeds per run.
-        inds = np.concatenate([people[np.random.randint(0, len(people), size=k)],
-                               np.random.randint(0, n, size=batch_size - k)])
-        return self._get_samples(inds, env=env)
-
-    def add(self, obs, next_obs, action, reward, done, infos):
-        info = infos[0] if infos else {}
-        if 'executed_action' in info:
-            action = np.asarray(info['executed_action'], dtype=np.float32).reshape(
-                np.shape(action))
-        self.person[self.pos] = bool(info.get('person', False))
-        super().add(obs, next_obs, action, reward, done, infos)
-
-    def person_count(self) -> int:
-        """Stored transitions a person drove."""
-        n = self.buffer_size if self.full else self.pos
-        return int(self.person[:n].sum())
 
 
 class EpisodeCallback(BaseCallback):
