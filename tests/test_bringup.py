@@ -72,12 +72,14 @@ def quiet_run(tmp_path_factory):
                               '--sim-mode', 'lockstep')
     seen = {}
     try:
-        wait_for(lambda: (tmp_path / 'runs/quiet/config.yaml').exists() or proc.poll() is not None,
-                 90, what='the learner to start')
-        # The learner's command line first: it may be done with its 2 episodes while the
-        # other nodes' parameters are read.
-        seen['train'] = [args for _, args in map(arguments, children(proc.pid))
-                         if args is not None]
+        # As soon as the learner's process exists (it still imports torch and builds SAC):
+        # its command line first, then the other nodes' parameters, before a 2-episode run
+        # can be over (waiting for its run folder first left too little time on a fast graph).
+        def learner_args():
+            return [args for _, args in map(arguments, children(proc.pid)) if args is not None]
+        wait_for(lambda: learner_args() or proc.poll() is not None, 90,
+                 what='the learner process')
+        seen['train'] = learner_args()
         specs = graph_nodes(GraphOptions(run='quiet', seed=4, episodes=2,
                                          runs_dir=str(tmp_path / 'runs'),
                                          bags_dir=str(tmp_path / 'bags')))
