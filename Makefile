@@ -108,12 +108,14 @@ bench-learning: setup
 
 # Fig. 5 (bench/README.md): the four conditions in process, up to 1250 episodes, a run stops
 # once it holds 0.9 over its window; 5 seeds per SCT condition, 3 per baseline, both cores.
-# Hours on 2 cores: every run checkpoints, so run it again to continue where it stopped.
+# Hours on 2 cores: every run checkpoints, so run it again to continue where it stopped; the
+# runs committed under bench/results/fig5 are put back first (a fresh clone trains only the rest).
 FIG5_CMD := python -m sct_learner.experiment --conditions sct-shaped,sct-sparse,shaped,sparse \
 	--seeds 0,1,2,3,4 --seeds-for shaped=0,1,2 --seeds-for sparse=0,1,2 --episodes 1250 \
 	--stop --jobs 2 --random-episodes 10 --out runs/bench/fig5
 bench-fig5: setup
 	$(ENV); export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 1 ))}
+	python bench/collect_results.py runs/bench/fig5 bench/results/fig5 --restore
 	$(FIG5_CMD)
 	python bench/collect_results.py runs/bench/fig5 bench/results/fig5 --command "$(FIG5_CMD)"
 

@@ -2,10 +2,11 @@
 
     python bench/collect_results.py runs/bench/sct-shaped bench/results/safe-exploration \
         --command "python -m sct_learner.experiment ..."
+    python bench/collect_results.py runs/bench/fig5 bench/results/fig5 --restore
 
 Copies the experiment's results.json, table.md, learning_curves.png, variant.json and
-random_policy.json, each run's episodes.jsonl and config.yaml (not the checkpoints or models:
-they are large and can be made again), writes the spill report of all runs
+random_policy.json, each run's episodes.jsonl, config.yaml and result.json (not the checkpoints
+or models: they are large and can be made again), writes the spill report of all runs
 (`analyze --spills --summary`: spills.txt, spills.png), a summary of the figures the issue
 asks for (summary.md) and the command, the machine and the date (COMMAND.md).
 """
@@ -73,13 +74,64 @@ def summary(results: dict) -> list[str]:
     return lines
 
 
+def restore(results_dir: pathlib.Path, out: pathlib.Path) -> list[str]:
+    """Put the finished runs of committed results back into an experiment's --out folder, so
+    that running the experiment's command again (e.g. on a fresh clone) skips them and trains
+    only the runs still missing.  A finished run is one results.json counts; its result.json
+    marker comes from its committed copy or, where none was committed, from its summary in
+    results.json.  Returns the restored runs' names."""
+    results = json.loads((results_dir / 'results.json').read_text())
+    out.mkdir(parents=True, exist_ok=True)
+    variant = results_dir / 'variant.json'
+    if variant.exists():
+        if (out / 'variant.json').exists() and \
+                json.loads((out / 'variant.json').read_text()) != json.loads(variant.read_text()):
+            raise SystemExit(f'collect_results: {out} holds runs of another variant than '
+                             f'{results_dir}: restore into a new folder')
+        shutil.copy2(variant, out / 'variant.json')
+    cached = results_dir / 'random_policy.json'
+    if cached.exists():
+        cache = json.loads((out / 'random_policy.json').read_text()) \
+            if (out / 'random_policy.json').exists() else {}
+        for cond, per_seed in json.loads(cached.read_text()).items():
+            for seed, r in per_seed.items():
+                cache.setdefault(cond, {}).setdefault(seed, r)
+        (out / 'random_policy.json').write_text(json.dumps(cache, indent=1))
+    restored = []
+    for cond, runs in results['conditions'].items():
+        for seed, summary in runs.items():
+            name = f'{cond}-s{seed}'
+            run, kept = out / name, results_dir / 'runs' / name
+            if (run / 'result.json').exists():
+                continue
+            run.mkdir(parents=True, exist_ok=True)
+            for f in ('episodes.jsonl', 'config.yaml', 'demos.json'):
+                if (kept / f).exists():
+                    shutil.copy2(kept / f, run / f)
+            marker = {'episodes_budget': results['episodes'], 'summary': summary}
+            if (kept / 'result.json').exists():
+                marker = json.loads((kept / 'result.json').read_text())
+            (run / 'result.json').write_text(json.dumps(marker))
+            restored.append(name)
+    return restored
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('source', type=pathlib.Path, help='the experiment --out folder')
     p.add_argument('dest', type=pathlib.Path, help='folder under bench/results/')
     p.add_argument('--command', default='', help='the command that made the results')
+    p.add_argument('--restore', action='store_true',
+                   help='the other way round: put the finished runs of the results in DEST back '
+                        'into the experiment folder SOURCE, so that the experiment goes on with '
+                        'the runs still missing')
     args = p.parse_args(argv)
     src, dst = args.source, args.dest
+    if args.restore:
+        names = restore(dst, src)
+        print(f'collect_results: {len(names)} finished run(s) restored into {src}: '
+              + (', '.join(names) or 'none'))
+        return 0
     results = json.loads((src / 'results.json').read_text())
     dst.mkdir(parents=True, exist_ok=True)
     for name in COPIED:
