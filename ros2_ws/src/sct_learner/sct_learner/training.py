@@ -137,10 +137,10 @@ def episode_record(s: dict, cfg: TrainConfig, log: EpisodeLog, wall_time: float)
         length=int(s['length']), spill=bool(s['spill']), collision=bool(s['collision']),
         wall_time=wall_time, steps_total=log.steps_total + int(s['length']),
         intervention_steps=int(s.get('intervention_steps', 0)),
-        extra={'steps_in_state': s.get('steps_in_state', {}),
-               'constraint_counts': s.get('constraint_counts', {}),
-               'judge': s.get('judge', 'sim' if cfg.feedback == 'sim' else 'operator'),
-               **{k: s[k] for k in ('detail', 'balls') if k in s}})
+        judge=s.get('judge', 'sim' if cfg.feedback == 'sim' else 'operator'),
+        steps_in_state=s.get('steps_in_state', {}),
+        constraint_counts=s.get('constraint_counts', {}),
+        extra={k: s[k] for k in ('detail', 'balls') if k in s})
 
 
 class EpisodeCallback(BaseCallback):

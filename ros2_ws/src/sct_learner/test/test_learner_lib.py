@@ -37,7 +37,27 @@ def test_settings_reject_unknown_keys_and_bad_values(tmp_path):
 def _rec(ep, outcome='success'):
     return EpisodeRecord(episode=ep, outcome=outcome, ret=1.5 * ep, length=10 + ep,
                          spill=outcome == 'spill', collision=outcome == 'collision',
-                         wall_time=2.0 * ep, steps_total=11 * ep, extra={'judge': 'sim'})
+                         wall_time=2.0 * ep, steps_total=11 * ep, judge='sim')
+
+
+def test_one_episode_record_for_the_log_and_the_bag_table():
+    from sct_learner.bags.episodes import EpisodeRecord as BagRecord
+    assert BagRecord is EpisodeRecord
+    bag_row = EpisodeRecord(3, 'spill', -1.25, 40, True, False, 12.5, judge='status',
+                            steps_in_state={'pour': 9}, constraint_counts={'tilt_bound': 2},
+                            template='pouring', robot_spill=True, missing_actions=1,
+                            extra={'detail': 'ball1 bounced out'})
+    line = bag_row.to_json()
+    # The log's keys first; a field at its default is not written, extras are.
+    keys = list(json.loads(line))
+    assert keys[:9] == ['episode', 'outcome', 'return', 'length', 'spill', 'collision',
+                        'wall_time', 'steps_total', 'intervention_steps']
+    assert 'final_state' not in keys and 'robot_collision' not in keys
+    assert EpisodeRecord.from_json(line) == bag_row
+    full = bag_row.to_dict(every_field=True)
+    assert full['final_state'] == '' and full['robot_collision'] is False
+    with pytest.raises(ValueError, match="'spilt'"):
+        EpisodeRecord.from_json(line.replace('"spill"', '"spilt"', 1))
 
 
 def test_episode_log_resume_keeps_every_complete_episode(tmp_path):

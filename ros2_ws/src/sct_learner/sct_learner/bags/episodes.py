@@ -35,6 +35,8 @@ import json
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from ..episode_log import EpisodeRecord
+
 #: EpisodeOutcome.OUTCOME_* values -> the names the learner's episode log uses.
 OUTCOME_NAMES: dict[int, str] = {
     0: 'none', 1: 'success', 2: 'spill', 3: 'collision', 4: 'timeout', 5: 'failure',
@@ -54,63 +56,6 @@ def outcome_name(value: int) -> str:
         return OUTCOME_NAMES[int(value)]
     except KeyError:
         raise ValueError(f'unknown EpisodeOutcome outcome value {value!r}') from None
-
-
-@dataclasses.dataclass
-class EpisodeRecord:
-    """One row of the episode table."""
-
-    episode: int
-    """Episode id (SctStatus.episode)."""
-    outcome: str
-    """'success' | 'spill' | 'collision' | 'timeout' | 'failure' | 'aborted'."""
-    ret: float
-    """Sum of the step rewards ('return' in the log)."""
-    length: int
-    """Steps taken."""
-    spill: bool
-    collision: bool
-    wall_time: float
-    """Seconds from the bag's first message to the episode's last message."""
-    judge: str = ''
-    """Who decided the outcome: 'operator', 'status' (the engine's final status), the source
-    of an EpisodeOutcome ('sim', ...), or 'none'."""
-    template: str = ''
-    """SctStatus.template_name of the episode."""
-    constraint_steps: int = 0
-    """Steps in which any active constraint changed the target."""
-    constraint_counts: dict[str, int] = dataclasses.field(default_factory=dict)
-    """Steps in which each named constraint acted."""
-    steps_in_state: dict[str, int] = dataclasses.field(default_factory=dict)
-    """Steps after which the FSM was in each state (the start state counted from 0)."""
-    seconds_in_state: dict[str, float] = dataclasses.field(default_factory=dict)
-    """Seconds spent in each SCT state (bag receive time)."""
-    final_state: str = ''
-    """SCT state after the last step."""
-    robot_spill: bool = False
-    """A RobotState of the episode had its spill flag set."""
-    robot_collision: bool = False
-    """A RobotState of the episode had its collision flag set."""
-    start_time: float = 0.0
-    """Receive time of the episode's first message, s since the epoch."""
-    intervention_steps: int = 0
-    """Steps whose /sct/action was the person's (SctAction.source = SOURCE_PERSON): teleop
-    interventions, every step of a demonstration."""
-    missing_actions: int = 0
-    """Steps answered by a status whose /sct/action is not in the bag (a recorder that matched
-    the learner late, or lost messages): the bag is then not the whole episode."""
-
-    def log_dict(self) -> dict:
-        """The learner's episode-log keys, then the bag-only columns."""
-        return {'episode': self.episode, 'outcome': self.outcome, 'return': self.ret,
-                'length': self.length, 'spill': self.spill, 'collision': self.collision,
-                'wall_time': self.wall_time, 'steps_in_state': dict(self.steps_in_state),
-                'constraint_counts': dict(self.constraint_counts), 'judge': self.judge,
-                'template': self.template, 'constraint_steps': self.constraint_steps,
-                'seconds_in_state': dict(self.seconds_in_state),
-                'final_state': self.final_state, 'robot_spill': self.robot_spill,
-                'robot_collision': self.robot_collision, 'start_time': self.start_time,
-                'intervention_steps': self.intervention_steps}
 
 
 @dataclasses.dataclass
@@ -228,7 +173,7 @@ def write_jsonl(records: Sequence[EpisodeRecord], path) -> None:
     """One JSON object per episode (the learner's log keys first)."""
     with Path(path).open('w') as f:
         for record in records:
-            f.write(json.dumps(record.log_dict()) + '\n')
+            f.write(json.dumps(record.to_dict(every_field=True)) + '\n')
 
 
 def write_csv(records: Sequence[EpisodeRecord], path) -> None:
@@ -242,7 +187,7 @@ def write_csv(records: Sequence[EpisodeRecord], path) -> None:
         out = csv.writer(f)
         out.writerow(header)
         for r in records:
-            row = r.log_dict()
+            row = r.to_dict(every_field=True)
             out.writerow([row[k] for k in LOG_KEYS] + [
                 r.judge, r.template, r.constraint_steps,
                 *[r.constraint_counts.get(c, 0) for c in constraints],

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..plots import rolling_rate
-from .episodes import EpisodeRecord
+from ..episode_log import EpisodeRecord
 
 METRICS = ('success', 'spill', 'collision', 'return')
 
