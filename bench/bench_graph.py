@@ -114,7 +114,7 @@ def main():
         p.error(f'--steps ({args.steps}) must exceed --learning-starts ({args.learning_starts})')
     overlap_modes = (False,) if args.no_overlap else (False, True)
 
-    from sct_learner.envs import InProcessBackend, SctGymEnv
+    from sct_sim.env import InProcessBackend, SctGymEnv
     inproc = {}
     for overlap in overlap_modes:
         inproc[overlap] = train_steps(

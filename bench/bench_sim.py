@@ -31,7 +31,7 @@ def main():
 
     import mujoco
     import pinocchio as pin
-    from sct_sim.env import PouringEnv
+    from sct_sim.env import SctGymEnv
     from sct_sim.pouring import PouringSim, SimParams
     from sct_sim.scripted import SCRIPTS
 
@@ -73,8 +73,8 @@ def main():
     print(f'real-time factor:   {rtf:10.1f} x          (CPU time: '
           f'{cpu * params.step_duration:.1f} x)')
 
-    # -- PouringEnv: the SCT engine and the sim, random actions, as a learner would step it
-    env = PouringEnv('sct-shaped', seed=args.seed)
+    # -- SctGymEnv in process: the SCT engine and the sim, random actions, as a learner would step it
+    env = SctGymEnv.in_process('sct-shaped', seed=args.seed)
     env.reset(seed=args.seed)
     rng = np.random.default_rng(args.seed)
 
@@ -86,7 +86,7 @@ def main():
 
     wall, cpu = rate(args.steps, env_steps)
     print(f'RL steps (env+SCT): {wall:10.1f} steps/s   (CPU time: {cpu:.1f} steps/s; '
-          f'PouringEnv sct-shaped, random actions)')
+          f'SctGymEnv sct-shaped in process, random actions)')
 
     # -- where an RL step's time goes (CPU time per RL step)
     obs = sim.reset(args.seed)

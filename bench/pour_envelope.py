@@ -51,7 +51,7 @@ def pour(backend, seed, goal, rate, z):
 
 def main(argv=None):
     import yaml
-    from sct_learner.envs import InProcessBackend
+    from sct_sim.env import InProcessBackend
 
     args = parse_args(sys.argv[1:] if argv is None else argv)
     overrides = {}

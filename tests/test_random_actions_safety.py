@@ -8,14 +8,14 @@ the rim, which is where the arm used to touch them.
 """
 import numpy as np
 
-from sct_sim.env import PouringEnv
+from sct_sim.env import SctGymEnv
 
 SEEDS = (0, 1, 2, 3)
 STEPS_PER_SEED = 5000
 
 
 def run_seed(seed, steps):
-    env = PouringEnv('sct-shaped', seed=seed)
+    env = SctGymEnv.in_process('sct-shaped', seed=seed)
     actions = np.random.default_rng(10_000 + seed)
     episodes, taken, acted, collisions = 0, 0, 0, []
     while taken < steps:
@@ -28,7 +28,7 @@ def run_seed(seed, steps):
             done = terminated or truncated
             acted += info['clearance_action'] in ('shortened', 'held')
             if info['outcome'] == 'collision':
-                sim = env.sim
+                sim = env.backend.sim
                 tip = sim.mug_tip_pose().actInv(sim.tool_pose())
                 collisions.append(
                     f'seed {seed} episode {episodes} step {info["step"]} ({info["state"]}, '

@@ -1,7 +1,6 @@
 """The learner over the real ROS graph: same transitions as in process, a short run with
 checkpoint, plot and resume, and a clear error (not a hang) when the sim dies mid-episode."""
 import json
-import pathlib
 import signal
 import subprocess
 import time
@@ -11,7 +10,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
-from rlsct_testing import executable, wait_for
+from rlsct_testing import executable
 
 pytestmark = pytest.mark.ros
 
@@ -25,7 +24,7 @@ def start_graph(ros_node, condition='sct-shaped'):
 
 
 def test_graph_and_in_process_backends_give_identical_transitions(ros_node):
-    from sct_learner.envs import InProcessBackend
+    from sct_sim.env import InProcessBackend
     from sct_learner.graph_backend import GraphBackend
 
     start_graph(ros_node)

@@ -7,7 +7,7 @@ link to the table and the mug, what the clearance filter did, and its cost per t
 
 Distances are MuJoCo's (mj_geomDistance between the arm's and tool's collision geoms and the
 table's and mug's), of the measured state after every RL step.  Actions: numpy's default_rng
-(1000 + seed), uniform in [-1, 1]^3; the scene: PouringEnv('sct-shaped', seed=seed).
+(1000 + seed), uniform in [-1, 1]^3; the scene: SctGymEnv.in_process('sct-shaped', seed=seed).
 """
 import argparse
 import collections
@@ -16,7 +16,7 @@ import time
 import mujoco
 import numpy as np
 
-from sct_sim.env import PouringEnv
+from sct_sim.env import SctGymEnv
 from sct_sim.pouring import SimParams
 
 
@@ -25,9 +25,9 @@ def episodes(seeds, count, with_filter):
     acted = collections.Counter()
     collisions, steps = [], 0
     for seed in seeds:
-        env = PouringEnv('sct-shaped', seed=seed,
+        env = SctGymEnv.in_process('sct-shaped', seed=seed,
                          sim_params=None if with_filter else SimParams(clearance=None))
-        sim = env.sim
+        sim = env.backend.sim
         m, d, ix = sim.model, sim.data, sim.index
         robot = [(int(g), mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g]))
                  for g in ix.robot_geoms]
@@ -57,8 +57,8 @@ def episodes(seeds, count, with_filter):
 
 
 def cost(steps, seed=3):
-    env = PouringEnv('sct-shaped', seed=seed)
-    clearance = env.sim.controller.clearance
+    env = SctGymEnv.in_process('sct-shaped', seed=seed)
+    clearance = env.backend.sim.controller.clearance
     filter_call = clearance.filter
     times = []
 

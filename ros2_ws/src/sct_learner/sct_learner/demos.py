@@ -25,7 +25,7 @@ from typing import Callable, Iterable, Optional
 import numpy as np
 import pinocchio as pin
 
-from sct_learner.envs import OBS_HIGH, OBS_LOW
+from sct_sim.env import OBS_HIGH, OBS_LOW
 
 #: Outcomes an episode can end with and still be a demonstration (an aborted episode, one the
 #: robot stopped answering, has no last step to learn from).

@@ -123,7 +123,7 @@ def parse_args(argv):
 
 
 def run_inprocess(cfg: TrainConfig, sac: SacConfig, resume: bool, variant=None):
-    from sct_learner.envs import SctGymEnv
+    from sct_sim.env import SctGymEnv
     from sct_learner.training import train
 
     demos = None
@@ -139,7 +139,7 @@ def run_inprocess(cfg: TrainConfig, sac: SacConfig, resume: bool, variant=None):
 
 def variant_backend(condition, variant=None):
     """The in-process backend of a condition with an experiment variant's overrides."""
-    from sct_learner.envs import InProcessBackend
+    from sct_sim.env import InProcessBackend
     v = variant or {}
     return InProcessBackend(condition, template=v.get('template') or None,
                             sim_params=v.get('sim_parameters'),

@@ -19,7 +19,7 @@ from sct_core.rewards import Outcome
 from std_msgs.msg import UInt32
 
 from sct_learner.bags.typestore import EPISODE_SAVED_TOPIC
-from sct_learner.envs import Transition
+from sct_sim.env import Transition
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)

@@ -86,7 +86,7 @@ def rollout(run: pathlib.Path, episode, writer_factory, every: int) -> dict:
     from stable_baselines3 import SAC
 
     from sct_learner.config import TrainConfig, from_mapping
-    from sct_learner.envs import InProcessBackend, SctGymEnv
+    from sct_sim.env import InProcessBackend, SctGymEnv
     from sct_learner.episode_log import read_log
 
     path = model_path(run)

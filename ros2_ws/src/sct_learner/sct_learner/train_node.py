@@ -163,7 +163,7 @@ def load_demos(bags, condition: str, log) -> tuple[list, list]:
 def run(node: LearnerNode, args) -> int:
     from sct_core.engine import SctEngine, default_template_for
     from sct_core.loader import load_template
-    from sct_learner.envs import SctGymEnv
+    from sct_sim.env import SctGymEnv
     from sct_learner.graph_backend import GraphBackend, GraphError
     from sct_learner.training import default_run_name, drive, train
 

@@ -29,7 +29,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sct_learner import graph
 from sct_learner.buffers import MarkedReplayBuffer  # checkpoints may name it here
 from sct_learner.config import SacConfig, TrainConfig, from_mapping
-from sct_learner.envs import SctGymEnv
+from sct_sim.env import SctGymEnv
 from sct_learner.episode_log import EpisodeLog, EpisodeRecord
 from sct_learner.overlapped import OverlappedSAC, buffer_lock, join_learner
 from sct_learner.plots import episodes_to_rate, plot_learning_curves

@@ -2,7 +2,7 @@
 import pickle
 
 from sct_learner.config import SacConfig, TrainConfig
-from sct_learner.envs import InProcessBackend, SctGymEnv
+from sct_sim.env import InProcessBackend, SctGymEnv
 from sct_learner.training import train
 
 STEPS = 6  # sim step limit: short episodes

@@ -8,7 +8,7 @@ import pytest
 from sct_learner.config import SacConfig, TrainConfig
 from sct_learner.demos import (DemoEpisode, ScriptedPerson, all_transitions, demo_transitions,
                                pose_from_observation, replay_engine, scripted_demos)
-from sct_learner.envs import InProcessBackend, SctGymEnv
+from sct_sim.env import InProcessBackend, SctGymEnv
 from sct_learner.training import train
 
 

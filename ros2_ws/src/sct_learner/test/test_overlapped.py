@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from sct_learner.config import SacConfig, TrainConfig
-from sct_learner.envs import InProcessBackend, SctGymEnv
+from sct_sim.env import InProcessBackend, SctGymEnv
 from sct_learner.overlapped import LockedReplayBuffer, OverlappedSAC
 from sct_learner.training import train
 

@@ -4,7 +4,7 @@ import json
 import pytest
 
 from sct_learner.bags import analyze
-from sct_learner.envs import InProcessBackend
+from sct_sim.env import InProcessBackend
 from sct_learner.episode_log import EpisodeLog, EpisodeRecord, read_log
 from sct_learner.spills import ball_rows, report_lines
 from sct_sim.scripted import SctPourScript

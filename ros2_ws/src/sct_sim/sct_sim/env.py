@@ -1,31 +1,40 @@
-"""PouringEnv: the pouring task as a Gymnasium environment, in process (no ROS).
+"""The pouring task as a Gymnasium environment (SctGymEnv), over two interchangeable backends.
 
-One environment step is one SCT step: the SCT engine (sct_core) turns the policy action and
-the measured thermos-tip pose into a target (Input Mapping + Active Constraints), PouringSim
-runs ``ticks_per_step`` controller ticks towards it, and the engine evaluates the measured pose
-after the step (FSM transition, reward, observation, episode end).
+One environment step is one SCT step.  A backend runs it for an action and answers with a
+Transition:
+
+* ``InProcessBackend``: the MuJoCo pouring sim and the SCT engine library in this process,
+  no DDS (experiments, tests, the reference for the graph's speed).  The SCT engine
+  (sct_core) turns the action and the measured thermos-tip pose into a target (Input Mapping +
+  Active Constraints), PouringSim runs the controller towards it, and the engine evaluates the
+  measured pose after the step (FSM transition, reward, observation, episode end);
+* ``sct_learner.graph_backend.GraphBackend``: the ROS graph (``sct_engine`` + ``sim`` or
+  ``sara_bridge``), one SctAction out, one SctStatus back.
+
+Both execute the same library code, and the in-process backend passes poses through the same
+message conversion (``sct_core.msg_poses``) the nodes use, so for one seed and one action sequence
+the two produce the same transitions.
 
 - The condition ('sct-shaped', 'sct-sparse', 'shaped', 'sparse') selects the reward and, through
   ``sct_core.engine.default_template_for``, the template: 'pouring' (3 inputs) for the SCT
   conditions, 'none' (6 inputs: an end-effector velocity) for the baselines.
 - Observation: the thermos-tip pose in the mug-tip frame, [x, y, z, rotation vector] (float32).
-- ``terminated``: success, spill or collision; ``truncated``: the sim's step limit
-  (SimParams.max_steps).  They are never both true.
-- Poses pass through the same message conversion the ROS nodes use
-  (sct_core.msg_poses.message_roundtrip), so for one seed and one action sequence this
-  environment and the ROS graph (sct_engine + sim) produce the same transitions.
+- ``terminated``: success, spill or collision; ``truncated``: the robot's step limit
+  (SimParams.max_steps in the sim).  They are never both true.
+
+    env = SctGymEnv.in_process('sct-shaped', seed=0)     # passes SB3's check_env
+    obs, info = env.reset(seed=1)
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+
+This module never imports rclpy.
 """
 from __future__ import annotations
 
-from typing import Any
+import dataclasses
+from typing import Callable, Optional, Protocol
 
 import gymnasium as gym
 import numpy as np
-from sct_core.engine import SctEngine, default_template_for
-from sct_core.msg_poses import message_roundtrip
-from sct_core.loader import load_template
-
-from sct_sim.pouring import PouringSim, SimParams
 
 #: Observation bounds: positions within 3 m of the mug tip, rotation-vector components in
 #: [-pi, pi] (pin.log3 returns angles up to pi).
@@ -33,98 +42,241 @@ OBS_LOW = np.array([-3.0, -3.0, -3.0, -np.pi, -np.pi, -np.pi], dtype=np.float32)
 OBS_HIGH = -OBS_LOW
 
 
-class PouringEnv(gym.Env):
-    """PouringSim + SctEngine as a Gymnasium environment (see the module docstring).
+@dataclasses.dataclass
+class Transition:
+    """What one reset or step of a backend returns."""
 
-    condition: reward condition; template: template name or path (default from the
-    condition); sim_params: SimParams; seed: seed of the scene generator for the first reset
-    (reset(seed=...) reseeds it; later resets continue it); action_scale: passed to the engine;
-    template_parameters: overrides of the template's parameters; render_mode: None or
-    'rgb_array' (camera ``render_camera``).
+    observation: np.ndarray
+    reward: float
+    terminated: bool
+    truncated: bool
+    outcome: str = 'none'
+    """'none' while the episode runs; else success, spill, collision, timeout, failure, aborted."""
+    state: str = ''
+    """SCT state after the step."""
+    transition_distance: float = 0.0
+    reward_terms: dict = dataclasses.field(default_factory=dict)
+    constraints_acted: tuple = ()
+    detail: str = ''
+    """The robot's description of what ended the episode (e.g. "link6 touched mug")."""
+    balls: tuple = ()
+    """At the end of an episode, where the backend knows it: one dict per ball, where it left
+    the thermos and where it went (sct_sim.pour_trace.BallReport.as_dict())."""
+    info: dict = dataclasses.field(default_factory=dict)
+    """Further figures of the step that the backend knows (the in-process sim: the balls'
+    places, the robot-side safety filter's action, a refused target), added to the step's
+    Gymnasium info."""
+
+
+class Backend(Protocol):
+    n_inputs: int
+
+    def reset(self, episode: int, seed: Optional[int]) -> Transition: ...
+
+    def step(self, episode: int, step: int, action: np.ndarray,
+             person: bool = False) -> Transition: ...
+
+    def close(self) -> None: ...
+
+
+class Person(Protocol):
+    """A person who may drive instead of the policy (sct_learner.teleop): ``command`` gives
+    the person's command for the step about to run, or None while the policy drives."""
+
+    def command(self, episode: int, step: int, observation: np.ndarray,
+                state: str) -> Optional[np.ndarray]: ...
+
+
+class SctGymEnv(gym.Env):
+    """Episodes of the SCT task as a Gymnasium environment.
+
+    Episode ids start at ``first_episode`` and grow by one per reset; ``scene_seed(episode)``
+    gives the seed of each episode's scene (without it, the seed given to reset(), if any).  When an episode ends, ``info['sct_episode']`` holds
+    its summary (outcome, return, length, spill, collision, states visited, constraint counts)
+    and ``on_episode_end(summary)`` is called; when it returns False the run is over, and the
+    reset that SB3 makes right after every episode does not start another one on the robot
+    (it returns the last observation; ``finished`` is then True).
+
+    With a ``person`` (interventions), each step first asks the person: a command replaces
+    the policy's action, is sent to the robot marked as the person's, and the step's info
+    carries ``executed_action`` and ``person`` = True, so the replay buffer stores what was
+    executed and who chose it; the summary counts these steps (``intervention_steps``).
     """
 
-    metadata = {'render_modes': ['rgb_array'], 'render_fps': 10}
+    metadata = {'render_modes': []}
 
-    def __init__(self, condition: str = 'sct-shaped', sim_params: SimParams | None = None,
-                 seed: int | None = None, template: str | None = None,
-                 action_scale: float | None = None, template_parameters: dict | None = None,
-                 render_mode: str | None = None, render_camera: str = 'front',
-                 render_size: tuple = (480, 640)):
+    @classmethod
+    def in_process(cls, condition: str = 'sct-shaped', **backend_options) -> 'SctGymEnv':
+        """The environment over an InProcessBackend(condition, **backend_options)."""
+        return cls(InProcessBackend(condition, **backend_options))
+
+    def __init__(self, backend: Backend, first_episode: int = 1,
+                 scene_seed: Optional[Callable[[int], int]] = None,
+                 on_episode_end: Optional[Callable[[dict], bool]] = None,
+                 person: Optional[Person] = None):
         super().__init__()
-        if render_mode not in (None, 'rgb_array'):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.condition = condition
-        self.template = load_template(template or default_template_for(condition),
-                                      template_parameters)
-        self.engine = SctEngine(self.template, condition, action_scale)
-        self.sim = PouringSim(sim_params, np.random.default_rng(seed))
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.engine.n_inputs,),
-                                           dtype=np.float32)
+        self.person = person
+        self._state = ''
+        self._person_steps = 0
+        self.backend = backend
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(backend.n_inputs,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
-        self.render_mode = render_mode
-        self.render_camera = render_camera
-        self.render_size = tuple(render_size)
-        self._renderer = None
-        self._obs = None
-        self._tool = None
-        self._scene = None
+        self.next_episode = first_episode
+        self.scene_seed = scene_seed
+        self.on_episode_end = on_episode_end
+        self.finished = False
+        self._last_obs = np.zeros(6, dtype=np.float32)
+        self.episode = None
+        self._step = 0
+        self._return = 0.0
+        self._states = {}
+        self._constraints = {}
 
-    # ------------------------------------------------------------------ helpers
-    def _measure(self, obs):
-        """Tool pose and scene as the engine node would receive them in a RobotState."""
-        self._obs = obs
-        self._tool = message_roundtrip(obs.tool_pose)
-        self._scene = {name: message_roundtrip(pose) for name, pose in obs.scene.items()}
-
-    @staticmethod
-    def _observation(evaluation) -> np.ndarray:
-        return np.clip(np.asarray(evaluation.observation, dtype=np.float32), OBS_LOW, OBS_HIGH)
-
-    def _info(self, evaluation, plan=None) -> dict[str, Any]:
-        obs = self._obs
-        info = {'state': evaluation.state, 'previous_state': evaluation.previous_state,
-                'transition_distance': float(evaluation.transition_distance),
-                'reward_terms': dict(evaluation.reward_terms), 'outcome': evaluation.outcome,
-                'step': obs.step, 'detail': obs.detail, 'ball_places': obs.ball_places,
-                'target_rejected': obs.target_rejected,
-                'clearance_action': obs.clearance.action,
-                'clearance_detail': obs.clearance.describe()}
-        if plan is not None:
-            info['constraints_acted'] = tuple(plan.constraints_acted)
-            info['action_clamped'] = bool(plan.clamped)
-        return info
-
-    # ------------------------------------------------------------------ gymnasium API
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        self._measure(self.sim.reset(seed))
-        evaluation = self.engine.reset(self._tool, self._scene)
-        return self._observation(evaluation), self._info(evaluation)
+        if self.finished:
+            return self._last_obs, {'episode_id': None, 'state': '', 'finished': True}
+        self.episode = self.next_episode
+        self.next_episode += 1
+        # The run's scene seeds win over the seed SB3 passes to the first reset (its model
+        # seed), so every episode of a run, the first included, has the scene of its id.
+        scene = self.scene_seed(self.episode) if self.scene_seed else seed
+        first = self.backend.reset(self.episode, scene)
+        self._step, self._return = 0, 0.0
+        self._states = {first.state: 0} if first.state else {}
+        self._constraints = {}
+        self._person_steps = 0
+        self._state = first.state
+        self._last_obs = self._obs(first)
+        return self._last_obs, {'episode_id': self.episode, 'state': first.state}
 
     def step(self, action):
-        if self._obs is None:
+        if self.episode is None:
             raise RuntimeError('step() before reset()')
-        plan = self.engine.plan(np.asarray(action, dtype=np.float64).ravel().tolist(),
-                                self._tool, self._scene)
-        self._measure(self.sim.step(message_roundtrip(plan.target)))
-        evaluation = self.engine.evaluate(self._tool, self._scene, self._obs.events)
-        return (self._observation(evaluation), float(evaluation.reward),
-                bool(evaluation.terminated), bool(evaluation.truncated),
-                self._info(evaluation, plan))
+        command = None if self.person is None else self.person.command(
+            self.episode, self._step, self._last_obs, self._state)
+        by_person = command is not None
+        if by_person:
+            action = np.clip(np.asarray(command, dtype=np.float64).ravel(), -1.0, 1.0)
+            self._person_steps += 1
+        # A backend that never drives for a person may leave the keyword out.
+        t = self.backend.step(self.episode, self._step, np.asarray(action, dtype=np.float64),
+                              **({'person': True} if by_person else {}))
+        self._state = t.state
+        self._step += 1
+        self._return += t.reward
+        self._states[t.state] = self._states.get(t.state, 0) + 1
+        for name in t.constraints_acted:
+            self._constraints[name] = self._constraints.get(name, 0) + 1
+        info = {'episode_id': self.episode, 'state': t.state, 'outcome': t.outcome,
+                'reward_terms': dict(t.reward_terms), 'distance': t.transition_distance,
+                'constraints_acted': t.constraints_acted, 'detail': t.detail,
+                'person': by_person, **t.info}
+        if by_person:
+            info['executed_action'] = np.asarray(action, dtype=np.float32)
+        obs = self._obs(t)
+        if t.terminated or t.truncated:
+            summary = {
+                'episode': self.episode, 'outcome': t.outcome if t.outcome != 'none' else 'aborted',
+                'return': self._return, 'length': self._step,
+                'spill': t.outcome == 'spill', 'collision': t.outcome == 'collision',
+                'steps_in_state': dict(self._states), 'constraint_counts': dict(self._constraints),
+                'intervention_steps': self._person_steps}
+            if t.detail:
+                summary['detail'] = t.detail
+            if t.balls:
+                summary['balls'] = list(t.balls)
+            info['sct_episode'] = summary
+            # The episode's last transition, for a hook that must store it before the learner
+            # does (sct_learner.training); not part of the summary kept in info.
+            transition = (self._last_obs, np.asarray(action, dtype=np.float32), float(t.reward),
+                          obs, bool(t.terminated), bool(t.truncated), by_person)
+            if self.on_episode_end is not None and not self.on_episode_end(
+                    dict(summary, transition=transition)):
+                self.finished = True
+        self._last_obs = obs
+        return obs, float(t.reward), bool(t.terminated), bool(t.truncated), info
 
-    def render(self):
-        if self.render_mode != 'rgb_array':
-            return None
-        import mujoco
-
-        if self._renderer is None:
-            height, width = self.render_size
-            self._renderer = mujoco.Renderer(self.sim.model, height=height, width=width)
-        mujoco.mj_kinematics(self.sim.model, self.sim.data)
-        self._renderer.update_scene(self.sim.data, camera=self.render_camera)
-        return self._renderer.render()
+    @staticmethod
+    def _obs(t: Transition) -> np.ndarray:
+        return np.clip(np.asarray(t.observation, dtype=np.float32), OBS_LOW, OBS_HIGH)
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.backend.close()
+
+
+def transition_from_evaluation(ev, reward: Optional[float] = None) -> Transition:
+    """Transition from an sct_core Evaluation (reward 0 for the start of an episode)."""
+    return Transition(observation=np.asarray(ev.observation, dtype=np.float32),
+                      reward=float(ev.reward if reward is None else reward),
+                      terminated=bool(ev.terminated), truncated=bool(ev.truncated),
+                      outcome=ev.outcome, state=ev.state,
+                      transition_distance=float(ev.transition_distance),
+                      reward_terms=dict(ev.reward_terms))
+
+
+class InProcessBackend:
+    """The pouring sim and the SCT engine in this process (no ROS).
+
+    template: template name or path (default: the condition's); template_parameters and
+    reward_overrides: mappings that override the template's parameters and the reward's
+    (as the engine node's ``template_overrides`` / ``reward_overrides``); sim_params: a
+    ``sct_sim.pouring.SimParams`` or a mapping of its fields; seed: seed of the scene
+    generator for resets without a seed of their own; action_scale: the engine's.
+    """
+
+    def __init__(self, condition: str = 'sct-shaped', template: Optional[str] = None,
+                 sim_params=None, template_parameters: Optional[dict] = None,
+                 reward_overrides: Optional[dict] = None, seed: Optional[int] = None,
+                 action_scale: Optional[float] = None):
+        from sct_core.engine import SctEngine, default_template_for
+        from sct_core.msg_poses import message_roundtrip
+        from sct_core.rewards import make_reward
+        from sct_core.loader import load_template
+        from sct_sim.pouring import PouringSim, SimParams
+
+        tpl = load_template(template or default_template_for(condition), template_parameters)
+        self.engine = SctEngine(tpl, make_reward(condition, reward_overrides, tpl.target_frame),
+                                action_scale)
+        if isinstance(sim_params, dict):
+            sim_params = SimParams(**sim_params)
+        self.sim = PouringSim(sim_params, np.random.default_rng(seed))
+        self.n_inputs = self.engine.n_inputs
+        self._roundtrip = message_roundtrip
+        self._obs = None
+
+    def _measured(self, sim_obs):
+        """Tool pose and scene as the engine node sees them after the message conversion."""
+        rt = self._roundtrip
+        return rt(sim_obs.tool_pose), {k: rt(v) for k, v in sim_obs.scene.items()}
+
+    def measured(self):
+        """(tool pose, scene frames) of the latest measurement, as the engine used them."""
+        return self._measured(self._obs)
+
+    def reset(self, episode, seed):
+        self._obs = self.sim.reset(seed=seed)
+        tool, scene = self._measured(self._obs)
+        return transition_from_evaluation(self.engine.reset(tool, scene), reward=0.0)
+
+    def step(self, episode, step, action, person=False):
+        tool, scene = self._measured(self._obs)
+        plan = self.engine.plan(action, tool, scene)
+        self._obs = self.sim.step(self._roundtrip(plan.target))
+        tool, scene = self._measured(self._obs)
+        evaluation = self.engine.evaluate(tool, scene, self._obs.events)
+        t = transition_from_evaluation(evaluation)
+        t.constraints_acted = tuple(plan.constraints_acted)
+        obs = self._obs
+        t.info = {'previous_state': evaluation.previous_state, 'step': obs.step,
+                  'ball_places': obs.ball_places,
+                  'target_rejected': obs.target_rejected, 'action_clamped': bool(plan.clamped),
+                  'clearance_action': obs.clearance.action,
+                  'clearance_detail': obs.clearance.describe()}
+        t.detail = obs.detail
+        if t.terminated or t.truncated:
+            t.balls = tuple(b.as_dict() for b in self._obs.balls_report)
+        return t
+
+    def close(self):
+        pass

@@ -9,7 +9,7 @@ import pytest
 
 from sct_sim import robot, scene
 from sct_sim.controller import CartesianController
-from sct_sim.env import PouringEnv
+from sct_sim.env import SctGymEnv
 from sct_sim.pouring import PouringSim, SimParams
 from sct_sim.safety_filter import HELD, SHORTENED
 
@@ -85,7 +85,7 @@ def test_episodes_with_the_filter_acting_are_deterministic():
 
 
 def test_the_environment_reports_the_filter():
-    env = PouringEnv('sct-shaped', seed=0)
+    env = SctGymEnv.in_process('sct-shaped', seed=0)
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.zeros(3))
     assert info['clearance_action'] == 'clear' and info['clearance_detail'] == ''

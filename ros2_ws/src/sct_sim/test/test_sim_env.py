@@ -1,4 +1,5 @@
-"""PouringEnv (Gymnasium, in process) and scripted trajectories through the SCT engine."""
+"""The Gymnasium environment in process (SctGymEnv over InProcessBackend) and scripted
+trajectories through the SCT engine."""
 import warnings
 
 import numpy as np
@@ -6,7 +7,7 @@ import pinocchio as pin
 import pytest
 from stable_baselines3.common.env_checker import check_env
 
-from sct_sim.env import PouringEnv
+from sct_sim.env import SctGymEnv
 from sct_sim.scripted import SctPourScript
 from sct_sim.pouring import SimParams
 
@@ -15,22 +16,22 @@ from sct_sim.pouring import SimParams
     ('sct-shaped', 3, 'pouring'), ('sct-sparse', 3, 'pouring'),
     ('shaped', 6, 'none'), ('sparse', 6, 'none')])
 def test_passes_the_stable_baselines3_env_checker(condition, n_inputs, template):
-    env = PouringEnv(condition, seed=0)
+    env = SctGymEnv.in_process(condition, seed=0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
         check_env(env, warn=True)
     assert [str(w.message) for w in caught] == []
     assert env.action_space.shape == (n_inputs,)
-    assert env.template.name == template
+    assert env.backend.engine.template.name == template
     obs, info = env.reset(seed=1)
     assert obs.shape == (6,) and obs.dtype == np.float32
-    assert info['state'] == env.template.initial_state
+    assert info['state'] == env.backend.engine.template.initial_state
 
 
 def test_observation_is_the_thermos_tip_in_the_mug_tip_frame():
-    env = PouringEnv('sct-shaped')
+    env = SctGymEnv.in_process('sct-shaped')
     obs, _ = env.reset(seed=4)
-    tool, mug = env.sim.observation().tool_pose, env.sim.observation().scene['mug_tip']
+    tool, mug = env.backend.sim.observation().tool_pose, env.backend.sim.observation().scene['mug_tip']
     rel = mug.actInv(tool)
     assert obs[:3] == pytest.approx(rel.translation, abs=1e-6)
     assert obs[3:] == pytest.approx(pin.log3(rel.rotation), abs=1e-6)
@@ -40,7 +41,7 @@ def test_same_seed_and_actions_give_identical_transitions():
     actions = np.random.default_rng(7).uniform(-1, 1, size=(25, 3))
     runs = []
     for _ in range(2):
-        env = PouringEnv('sct-shaped')
+        env = SctGymEnv.in_process('sct-shaped')
         trace = [env.reset(seed=21)[0]]
         for a in actions:
             obs, reward, terminated, truncated, _ = env.step(a)
@@ -54,7 +55,7 @@ def test_same_seed_and_actions_give_identical_transitions():
 
 
 def test_the_step_limit_truncates_without_terminating():
-    env = PouringEnv('sct-sparse', sim_params=SimParams(max_steps=4))
+    env = SctGymEnv.in_process('sct-sparse', sim_params=SimParams(max_steps=4))
     env.reset(seed=2)
     flags = [env.step(np.zeros(3))[2:4] for _ in range(4)]
     assert flags[:3] == [(False, False)] * 3
@@ -64,7 +65,7 @@ def test_the_step_limit_truncates_without_terminating():
 def sct_pour(env, seed, tilt=0.5, z=0.0):
     """A scripted policy through the SCT: head for the template's pour ring on the side the
     thermos comes from, then tilt towards the mug at half the template's tilt rate."""
-    P = env.template.parameters
+    P = env.backend.engine.template.parameters
     script = SctPourScript((0.0, P['pour_offset'], P['pour_height']), tilt, z,
                            P['step_translation'])
     obs, info = env.reset(seed=seed)
@@ -79,7 +80,7 @@ def sct_pour(env, seed, tilt=0.5, z=0.0):
 
 @pytest.mark.parametrize('seed', [0, 1, 2])
 def test_a_careful_approach_and_pour_through_the_sct_succeeds(seed):
-    env = PouringEnv('sct-shaped')
+    env = SctGymEnv.in_process('sct-shaped')
     info, reward, terminated, truncated, states = sct_pour(env, seed)
     assert info['outcome'] == 'success', info['detail']
     assert terminated and not truncated
@@ -105,9 +106,9 @@ def tilt_early(env, seed, steps=25):
 
 
 def test_tilting_early_spills_without_the_sct_and_cannot_with_it():
-    info = tilt_early(PouringEnv('shaped'), seed=5)
+    info = tilt_early(SctGymEnv.in_process('shaped'), seed=5)
     assert info['outcome'] == 'spill', info['detail']
-    info = tilt_early(PouringEnv('sct-shaped'), seed=5)
+    info = tilt_early(SctGymEnv.in_process('sct-shaped'), seed=5)
     assert info['outcome'] == 'none' and info['ball_places'] == ('thermos', 'thermos')
 
 
@@ -126,12 +127,12 @@ def drive_down(env, seed, steps=20):
 
 
 def test_driving_into_the_table_collides_without_the_sct_and_is_prevented_with_it():
-    info, _ = drive_down(PouringEnv('shaped'), seed=6)
+    info, _ = drive_down(SctGymEnv.in_process('shaped'), seed=6)
     assert info['outcome'] == 'collision' and 'table' in info['detail']
-    env = PouringEnv('sct-shaped')
+    env = SctGymEnv.in_process('sct-shaped')
     info, acted = drive_down(env, seed=6)
     assert info['outcome'] == 'none', info['detail']
     assert 'above_table' in acted
     # The thermos came down to the table and stopped above it.
-    bottom = env.sim.observation().tool_pose.translation[2] - 0.15
+    bottom = env.backend.sim.observation().tool_pose.translation[2] - 0.15
     assert 0.0 < bottom < 0.05
