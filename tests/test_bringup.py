@@ -10,7 +10,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rlsct_testing import TRAIN_ARGS, executable, finish, start_bringup, wait_for
+from rlsct_testing import executable, finish, start_bringup, wait_for
 
 pytestmark = pytest.mark.ros
 

@@ -2,7 +2,6 @@
 import math
 import os
 import pathlib
-import subprocess
 import sys
 import time
 
