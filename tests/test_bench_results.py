@@ -1,7 +1,9 @@
 """Committed experiment results carry over to a fresh clone: bench/collect_results.py copies
 every finished run's log and marker, and its --restore puts them back so that the
-experiment's command, run again, trains only the runs still missing."""
+experiment's command, run again, trains only the runs still missing.  A run writes only into
+its own folder."""
 import json
+import os
 import pathlib
 import subprocess
 import sys
@@ -9,16 +11,22 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def experiment(out, *extra):
+def experiment(out, *extra, tmp=None):
+    env = dict(os.environ, **({'TMPDIR': str(tmp)} if tmp else {}))
+    env.pop('TORCHINDUCTOR_CACHE_DIR', None)
     return subprocess.run(
         [sys.executable, '-m', 'sct_learner.experiment', '--conditions', 'sct-shaped',
          '--seeds', '0', '--episodes', '2', '--jobs', '1', '--out', str(out), *extra],
-        capture_output=True, text=True, timeout=600, cwd=ROOT)
+        capture_output=True, text=True, timeout=600, cwd=ROOT, env=env)
 
 
 def test_restored_runs_are_not_trained_again(tmp_path):
-    first = experiment(tmp_path / 'runs')
+    system_tmp = tmp_path / 'tmp'
+    system_tmp.mkdir()
+    first = experiment(tmp_path / 'runs', tmp=system_tmp)
     assert first.returncode == 0, first.stdout + first.stderr
+    # A run writes only into its own folder (no SB3 logger or torch cache folder in TMPDIR).
+    assert list(system_tmp.iterdir()) == []
     kept = tmp_path / 'results'
     collect = subprocess.run(
         [sys.executable, 'bench/collect_results.py', str(tmp_path / 'runs'), str(kept),

@@ -275,6 +275,10 @@ class EpisodeCallback(BaseCallback):
 
 
 def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
+    # torch's optimizers import its compiler, which makes a cache folder in the system's
+    # temporary directory unless told where: in the run's folder (left empty: nothing here
+    # compiles).  A cache folder chosen by the user is kept.
+    os.environ.setdefault('TORCHINDUCTOR_CACHE_DIR', str(run.dir / 'torch_cache'))
     import torch
     from stable_baselines3.common.logger import configure
     if run.sac.torch_threads > 0:
