@@ -74,6 +74,31 @@ def summary(results: dict) -> list[str]:
     return lines
 
 
+def finished_runs(src: pathlib.Path) -> dict:
+    """The experiment's results.json with every finished run of the folder in it: a run's
+    result.json marker (of the experiment's episode budget) counts even where results.json
+    lacks it, as when two experiments of disjoint conditions share the folder.  Conditions in
+    the order of config.CONDITIONS, seeds in numeric order; the random-policy figures from the
+    folder's cache."""
+    from sct_learner.config import CONDITIONS
+    results = json.loads((src / 'results.json').read_text())
+    runs = {c: dict(r) for c, r in results['conditions'].items()}
+    for marker in src.glob('*-s*/result.json'):
+        cond, _, seed = marker.parent.name.rpartition('-s')
+        done = json.loads(marker.read_text())
+        if cond in CONDITIONS and done.get('episodes_budget') == results['episodes']:
+            runs.setdefault(cond, {})[seed] = done['summary']
+    results['conditions'] = {c: {s: runs[c][s] for s in sorted(runs[c], key=int)}
+                             for c in CONDITIONS if c in runs}
+    cache = src / 'random_policy.json'
+    if cache.exists():
+        cached = json.loads(cache.read_text())
+        results['random_policy'] = {c: {s: cached[c][s] for s in results['conditions'][c]
+                                        if s in cached.get(c, {})}
+                                    for c in results['conditions'] if c in cached}
+    return results
+
+
 def restore(results_dir: pathlib.Path, out: pathlib.Path) -> list[str]:
     """Put the finished runs of committed results back into an experiment's --out folder, so
     that running the experiment's command again (e.g. on a fresh clone) skips them and trains
@@ -132,11 +157,12 @@ def main(argv=None):
         print(f'collect_results: {len(names)} finished run(s) restored into {src}: '
               + (', '.join(names) or 'none'))
         return 0
-    results = json.loads((src / 'results.json').read_text())
+    results = finished_runs(src)
     dst.mkdir(parents=True, exist_ok=True)
     for name in COPIED:
         if (src / name).exists():
             shutil.copy2(src / name, dst / name)
+    (dst / 'results.json').write_text(json.dumps(results, indent=1))
     # The table and the curves again from results.json, which the experiment rewrites as each
     # run finishes: an experiment still under way (or stopped, to go on later) gives the
     # figures of its finished runs.

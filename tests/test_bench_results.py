@@ -27,13 +27,23 @@ def test_restored_runs_are_not_trained_again(tmp_path):
     assert first.returncode == 0, first.stdout + first.stderr
     # A run writes only into its own folder (no SB3 logger or torch cache folder in TMPDIR).
     assert list(system_tmp.iterdir()) == []
+    # Another experiment of the folder (here another seed) rewrites its results.json with its
+    # own runs only: the collection still counts every finished run.
+    other = experiment(tmp_path / 'runs', '--seeds', '1')
+    assert other.returncode == 0, other.stdout + other.stderr
+    assert list(json.loads((tmp_path / 'runs' / 'results.json').read_text())[
+        'conditions']['sct-shaped']) == ['1']
     kept = tmp_path / 'results'
     collect = subprocess.run(
         [sys.executable, 'bench/collect_results.py', str(tmp_path / 'runs'), str(kept),
          '--command', 'test'], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert collect.returncode == 0, collect.stdout + collect.stderr
-    for name in ('episodes.jsonl', 'config.yaml', 'result.json'):
-        assert (kept / 'runs' / 'sct-shaped-s0' / name).exists(), name
+    for seed in (0, 1):
+        for name in ('episodes.jsonl', 'config.yaml', 'result.json'):
+            assert (kept / 'runs' / f'sct-shaped-s{seed}' / name).exists(), name
+    collected = json.loads((kept / 'results.json').read_text())
+    assert list(collected['conditions']['sct-shaped']) == ['0', '1']
+    assert '2 seeds' in (kept / 'summary.md').read_text()
     # The runs/ folder of a results folder is not ignored by git (the top-level one is).
     ignored = subprocess.run(['git', 'check-ignore', '-q', 'bench/results/x/runs/a/result.json'],
                              cwd=ROOT)
@@ -44,13 +54,13 @@ def test_restored_runs_are_not_trained_again(tmp_path):
         [sys.executable, 'bench/collect_results.py', str(again), str(kept), '--restore'],
         capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert restore.returncode == 0, restore.stdout + restore.stderr
-    assert 'sct-shaped-s0' in restore.stdout
-    second = experiment(again)
+    assert 'sct-shaped-s0' in restore.stdout and 'sct-shaped-s1' in restore.stdout
+    second = experiment(again, '--seeds', '0,1')
     assert second.returncode == 0, second.stdout + second.stderr
     # Nothing was trained: no checkpoint or model, and the same figures as the first time.
-    assert not (again / 'sct-shaped-s0' / 'checkpoints').exists()
-    assert not (again / 'sct-shaped-s0' / 'model.zip').exists()
-    before = json.loads((tmp_path / 'runs' / 'results.json').read_text())
+    for seed in (0, 1):
+        assert not (again / f'sct-shaped-s{seed}' / 'checkpoints').exists()
+        assert not (again / f'sct-shaped-s{seed}' / 'model.zip').exists()
     after = json.loads((again / 'results.json').read_text())
-    assert after['conditions'] == before['conditions']
+    assert after['conditions'] == collected['conditions']
 
