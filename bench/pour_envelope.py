@@ -2,7 +2,8 @@
 
 A scripted policy drives the thermos straight to an entry point near the template's pour point
 (Translational and Tilt), then in Pour tilts towards the mug at a constant fraction of the
-template's tilt rate while holding a constant z input.  For every (entry offset, tilt rate, z
+template's tilt rate while holding a constant z input (or, with `--z random`, a new random one
+every step: the z exploration of a policy).  For every (entry offset, tilt rate, z
 input) it runs several scenes and records the episode outcome and, per ball, where it left the
 thermos and where it went (sct_sim.pour_trace).  Prints a table and writes JSON (and a figure
 of the ball exits) to --out.
@@ -30,19 +31,24 @@ def parse_args(argv):
                    help='entry offsets from the pour point, mug frame (m): "x,y,z;x,y,z"')
     p.add_argument('--rates', default='0.25,0.5,1.0',
                    help='tilt input in Pour as a fraction of the template tilt rate')
-    p.add_argument('--z', default='0,-0.5,0.5', help='z input held in Pour')
+    p.add_argument('--z', default='0,-0.5,0.5',
+                   help="z input held in Pour; 'random': a new uniform one every step")
     p.add_argument('--template-param', action='append', default=[], metavar='KEY=VALUE')
     p.add_argument('--out', default='', help='folder for envelope.json and exits.png')
     return p.parse_args(argv)
 
 
 def pour(backend, seed, goal, rate, z):
-    """One scripted episode; returns (outcome, detail, ball reports)."""
+    """One scripted episode; returns (outcome, detail, ball reports).  z: the z input held in
+    Pour, or 'random' for a new uniform one in [-1, 1] every step (seeded by the scene)."""
     from sct_sim.scripted import SctPourScript
-    script = SctPourScript(tuple(goal), rate, z,
+    noise = np.random.default_rng(seed) if z == 'random' else None
+    script = SctPourScript(tuple(goal), rate, 0.0 if noise else z,
                            backend.engine.template.parameters['step_translation'])
     t = backend.reset(0, seed)
     for k in range(400):
+        if noise is not None:
+            script.z = float(noise.uniform(-1.0, 1.0))
         t = backend.step(0, k, script(t.observation, t.state))
         if t.terminated or t.truncated:
             break
@@ -63,7 +69,7 @@ def main(argv=None):
     point = np.array([0.0, P['pour_offset'], P['pour_height']])
     entries = [tuple(float(v) for v in e.split(',')) for e in args.entry.split(';')]
     rates = [float(v) for v in args.rates.split(',')]
-    zs = [float(v) for v in args.z.split(',')]
+    zs = [v if v == 'random' else float(v) for v in args.z.split(',')]
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     rows, t0 = [], time.monotonic()
     print(f'pour point {point.tolist()} (mug frame), {args.seeds} scenes per setting')
