@@ -25,7 +25,9 @@ parameters:
   max_translation: 0.025    # m per step, norm limit of the translation
   max_step_translation: 0.03   # m, largest move of a step's target from the measured pose
   max_step_rotation_deg: 10.0  # deg, largest turn of a step's target from the measured pose
-  pour_z_step: 0.01         # m per step at |a3| = 1 in Pour
+  pour_z_step: 0.002        # m per step at |a3| = 1 in Pour: slow, for a ball leaving while the
+                            # thermos moves up or down bounces out of the mug (scripted pours
+                            # with a random z input: 5 of 100 spilled at 1 cm per step, 1 at 2 mm)
   tilt_rate_deg: 3.0        # deg per step for a unit scalar projection in Pour
   # -- the pour band: from pour_band_from_deg of tilt on (where the balls start to roll out)
   # the tilt input's range maps onto 1.75-2 deg per step, so the pour goes on.  The balls
@@ -68,7 +70,7 @@ parameters:
                             # outer radius 41.6 mm (the wall's ring of boxes) + 13 mm, so a
                             # thermos passing beside the rim keeps its distance sideways too
   mug_clearance: 0.01       # every point of the thermos this above the rim when over the mug
-                            # in Pour, which moves slowly (tilt <= 3 deg, z <= 1 cm per step)
+                            # in Pour, which moves slowly (tilt <= 3 deg, z <= 2 mm per step)
   approach_mug_clearance: 0.035  # the same in Translational and Tilt: a step there moves up to
                             # 2.5 cm and 12 deg, and the way to a target passes closer to the
                             # rim than the target itself
