@@ -7,8 +7,9 @@ sct-shaped     ``k (d_{t-1} - d_t) - a^T R a`` + terminal (Eq. 5; Eq. 10-11 with
                terminal +20 success, -20 collision; -20 spill, see below)
 sct-sparse     ``- a^T R a`` + terminal (Eq. 10-11 without the shaping term, R = 0.01 I,
                -20 spill; R see below)
-shaped         Eq. 6-9: ``15 (j_{t-1} - j_t)`` (+0.2 when j_t <= 0.04 m) + r_tilt / 4 with
-               Euler-angle changes of the thermos tip in the mug tip frame; terminal +200
+shaped         Eq. 6-9: ``15 (j_{t-1} - j_t)`` (+0.2 when j_t <= 0.065 m, the paper's 0.04
+               m does not fit this scene: see below) + r_tilt / 4 with Euler-angle changes
+               of the thermos tip in the mug tip frame; terminal +200
 sparse         terminal only (+20 success, -20 collision, -20 spill: the paper says RL-Sparse
                uses the same function as RL-SCT-Sparse; the action cost is left out as
                DESIGN.md asks)
@@ -35,6 +36,21 @@ mean |a| falling towards 0, on every seed tried).  sct-sparse therefore uses R =
 below 4.5, under the terminal reward, and still prefers smooth, short motions.  sct-shaped
 keeps R = I: its progress term pays for motion towards the goal.  `make_reward('sct-sparse',
 {'action_weights': [1, 1, 1]})` gives Eq. 10's R = I.
+
+RL-Shaped's pouring branch
+--------------------------
+Eq. 7-8 switch to their pouring branch (+0.2 per step, and 20 times the change of the pouring
+angle instead of minus its size) when the tip-to-tip distance j is at most 0.04 m.  In this
+scene no pour is possible there: the tip of the thermos tilted towards the mug cannot come
+within 4 cm of the mug tip (the centre of its rim) without its body touching the mug, and
+successful pours leave from j = 5-6 cm (scripted pours through the baselines' twist,
+``bench/baseline_pours.py``: every one at j <= 0.04 m touched the mug, pours at j = 0.057 m
+succeeded; the balls of the learned SCT pours left at j = 52-62 mm).  With 0.04 m the reward
+pays for tilting only where a tilted thermos collides and charges for it wherever a pour can
+succeed, and RL-Shaped learned to drive into the mug (seed 0: 1,118 collisions and no success
+in 1,250 episodes, bench/results/fig5-shaped-near-4cm).  The threshold is therefore 0.065 m
+here, the farthest of those exits rounded up; ``make_reward('shaped', {'near_distance':
+0.04})`` gives the paper's value.
 
 The distance term at a state change
 -----------------------------------
@@ -142,7 +158,7 @@ def sct_step_reward(d_prev, d_now, action, k=20.0, weights=None):
 def shaped_terms(j_prev, j_now, rpy_prev, rpy_now, p=None):
     """Eq. 6-8 for one step: (r_dist, near bonus, r_tilt / 4 weighted).
 
-    r_dist = 15 (j_{t-1} - j_t) [+ 0.2 if j_t <= 0.04];  r_tilt = -|da_x| - |da_y| - |da_z| far
+    r_dist = 15 (j_{t-1} - j_t) [+ 0.2 if j_t <= near_distance];  r_tilt = -|da_x| - |da_y| - |da_z| far
     from the mug, 20 da_x - |da_y| - |da_z| near it; r = r_dist + r_tilt / 4.  da are the
     changes of roll, pitch, yaw (wrapped to (-pi, pi]).  Which Euler angle is the pouring one
     (x = roll in the paper) and its sign come from ShapedParams.pour_axis.
@@ -215,8 +231,9 @@ class ShapedParams(TerminalParams):
     """Terminal reward on a collision (Eq. 9 gives 0 for every other ending)."""
     distance_gain: float = 15.0
     """Gain of 15 (j_{t-1} - j_t) in Eq. 7."""
-    near_distance: float = 0.04
-    """Tip-to-tip distance (m) under which the pouring branch of Eq. 7-8 applies."""
+    near_distance: float = 0.065
+    """Tip-to-tip distance (m) under which the pouring branch of Eq. 7-8 applies (the paper:
+    0.04; see "RL-Shaped's pouring branch" above)."""
     near_bonus: float = 0.2
     """Constant added in the pouring branch of Eq. 7."""
     tilt_gain: float = 20.0

@@ -99,11 +99,17 @@ def test_eq6_to_8_far_from_the_mug():
 
 
 def test_eq6_to_8_near_the_mug():
-    # j 0.05 -> 0.03 (<= 0.04): r_dist = 0.3 + 0.2; r_tilt = 20 * 0.05 - 0.1 - 0.05 = 0.85
+    # j 0.05 -> 0.03 (<= 0.065): r_dist = 0.3 + 0.2; r_tilt = 20 * 0.05 - 0.1 - 0.05 = 0.85
     dist, bonus, tilt = shaped_terms(0.05, 0.03, (0.1, 0.2, -0.1), (0.15, 0.1, -0.05))
     assert (dist, bonus, tilt) == pytest.approx((0.3, 0.2, 0.2125))
-    # the threshold itself is the pouring branch ("otherwise" of j_t > 0.04)
-    assert shaped_terms(0.05, 0.04, (0, 0, 0), (0, 0, 0))[1] == 0.2
+    # the threshold itself is the pouring branch ("otherwise" of j_t > near_distance)
+    assert shaped_terms(0.07, 0.065, (0, 0, 0), (0, 0, 0))[1] == 0.2
+    assert shaped_terms(0.07, 0.066, (0, 0, 0), (0, 0, 0))[1] == 0.0
+    # the paper's 0.04 m on request: j = 0.05 is then the far branch
+    paper = ShapedParams(near_distance=0.04)
+    assert shaped_terms(0.06, 0.05, (0, 0, 0), (0.05, 0, 0), paper) == pytest.approx(
+        (0.15, 0.0, -0.05 / 4))
+    assert shaped_terms(0.05, 0.04, (0, 0, 0), (0, 0, 0), paper)[1] == 0.2
 
 
 def test_euler_angle_changes_wrap():
