@@ -7,6 +7,7 @@ them.  Random actions push the thermos down next to and over the mug and swing t
 the rim, which is where the arm used to touch them.
 """
 import numpy as np
+import pytest
 
 from sct_sim.env import SctGymEnv
 
@@ -39,6 +40,9 @@ def run_seed(seed, steps):
     return episodes, taken, acted, collisions
 
 
+# 20,000 steps take 2-3 minutes on an idle 2-core machine; the suite's 300 s per test leaves no
+# room for a machine busy with other work.
+@pytest.mark.timeout(900)
 def test_random_actions_through_the_sct_never_collide():
     episodes = steps = acted = 0
     collisions = []
