@@ -40,8 +40,8 @@ def run_seed(seed, steps):
     return episodes, taken, acted, collisions
 
 
-# 20,000 simulated steps take minutes even on an idle 2-core machine; the suite's 300 s per test leaves no
-# room for a machine busy with other work.
+# 20,000 simulated steps take minutes even on an idle 2-core machine; the suite's 300 s per
+# test leaves no room for a machine busy with other work.
 @pytest.mark.timeout(900)
 def test_random_actions_through_the_sct_never_collide():
     episodes = steps = acted = 0
