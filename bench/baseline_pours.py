@@ -88,14 +88,11 @@ def pour(backend, seed, h, r, rate):
 
 
 def main(argv=None):
-    import yaml
+    from sct_learner.experiment import key_values_or_exit
     from sct_sim.env import InProcessBackend
 
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    overrides = {}
-    for item in args.reward_param:
-        key, _, value = item.partition('=')
-        overrides[key] = yaml.safe_load(value)
+    overrides = key_values_or_exit(args.reward_param, '--reward-param')
     backend = InProcessBackend('shaped', reward_overrides=overrides or None)
     near = backend.engine.reward.params.near_distance
     heights = [float(v) for v in args.heights.split(',')]

@@ -56,14 +56,11 @@ def pour(backend, seed, goal, rate, z):
 
 
 def main(argv=None):
-    import yaml
+    from sct_learner.experiment import key_values_or_exit
     from sct_sim.env import InProcessBackend
 
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    overrides = {}
-    for item in args.template_param:
-        key, _, value = item.partition('=')
-        overrides[key] = yaml.safe_load(value)
+    overrides = key_values_or_exit(args.template_param, '--template-param')
     backend = InProcessBackend('sct-shaped', template_parameters=overrides or None)
     P = backend.engine.template.parameters
     point = np.array([0.0, P['pour_offset'], P['pour_height']])

@@ -36,6 +36,29 @@ from sct_learner.episode_log import read_log
 from sct_learner.plots import episodes_to_rate, plot_learning_curves
 
 
+def key_values(items, option: str) -> dict:
+    """{KEY: VALUE} of command-line items KEY=VALUE, each VALUE read as YAML; ValueError
+    naming `option` and the item that is not one."""
+    values = {}
+    for item in items:
+        key, sep, text = item.partition('=')
+        if not sep or not key.strip():
+            raise ValueError(f'{option} expects KEY=VALUE, got {item!r}')
+        try:
+            values[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ValueError(f'{option} {item!r}: VALUE is not YAML ({exc})') from None
+    return values
+
+
+def key_values_or_exit(items, option: str) -> dict:
+    """key_values for a command-line tool: a bad item ends the program with its message."""
+    try:
+        return key_values(items, option)
+    except ValueError as exc:
+        raise SystemExit(f'{pathlib.Path(sys.argv[0]).name}: {exc}') from None
+
+
 def parse_args(argv):
     p = argparse.ArgumentParser(prog='ros2 run sct_learner experiment',
                                 description=__doc__.split('\n\n')[0])
@@ -79,15 +102,10 @@ def parse_args(argv):
         p.error(f'--jobs must be at least 1, got {args.jobs}')
     args.variant = {}
     for kind in ('template', 'reward', 'sim'):
-        values = {}
-        for item in getattr(args, f'{kind}_param'):
-            key, sep, text = item.partition('=')
-            if not sep or not key.strip():
-                p.error(f'--{kind}-param expects KEY=VALUE, got {item!r}')
-            try:
-                values[key.strip()] = yaml.safe_load(text)
-            except yaml.YAMLError as exc:
-                p.error(f'--{kind}-param {item!r}: VALUE is not YAML ({exc})')
+        try:
+            values = key_values(getattr(args, f'{kind}_param'), f'--{kind}-param')
+        except ValueError as exc:
+            p.error(str(exc))
         if values:
             args.variant[f'{kind}_parameters'] = values
     if args.template:
