@@ -23,9 +23,11 @@ import subprocess
 import sys
 
 import numpy as np
+from sct_learner.experiment import RESULT_FILE
 
-COPIED = ('results.json', 'table.md', 'learning_curves.png', 'variant.json',
-          'random_policy.json')
+COPIED = ('table.md', 'learning_curves.png', 'variant.json', 'random_policy.json')
+#: What is kept of each run (its marker last: a run counts as finished once that is there).
+RUN_FILES = ('episodes.jsonl', 'config.yaml', 'demos.json', RESULT_FILE)
 
 
 def machine() -> str:
@@ -83,7 +85,7 @@ def finished_runs(src: pathlib.Path) -> dict:
     from sct_learner.config import CONDITIONS
     results = json.loads((src / 'results.json').read_text())
     runs = {c: dict(r) for c, r in results['conditions'].items()}
-    for marker in src.glob('*-s*/result.json'):
+    for marker in src.glob(f'*-s*/{RESULT_FILE}'):
         cond, _, seed = marker.parent.name.rpartition('-s')
         done = json.loads(marker.read_text())
         if cond in CONDITIONS and done.get('episodes_budget') == results['episodes']:
@@ -127,16 +129,15 @@ def restore(results_dir: pathlib.Path, out: pathlib.Path) -> list[str]:
         for seed, summary in runs.items():
             name = f'{cond}-s{seed}'
             run, kept = out / name, results_dir / 'runs' / name
-            if (run / 'result.json').exists():
+            if (run / RESULT_FILE).exists():
                 continue
             run.mkdir(parents=True, exist_ok=True)
-            for f in ('episodes.jsonl', 'config.yaml', 'demos.json'):
+            for f in RUN_FILES:
                 if (kept / f).exists():
                     shutil.copy2(kept / f, run / f)
-            marker = {'episodes_budget': results['episodes'], 'summary': summary}
-            if (kept / 'result.json').exists():
-                marker = json.loads((kept / 'result.json').read_text())
-            (run / 'result.json').write_text(json.dumps(marker))
+            if not (run / RESULT_FILE).exists():
+                (run / RESULT_FILE).write_text(json.dumps(
+                    {'episodes_budget': results['episodes'], 'summary': summary}))
             restored.append(name)
     return restored
 
@@ -178,7 +179,7 @@ def main(argv=None):
     runs = []
     for run in sorted(d for d in src.iterdir() if (d / 'episodes.jsonl').exists()):
         (dst / 'runs' / run.name).mkdir(parents=True, exist_ok=True)
-        for name in ('episodes.jsonl', 'config.yaml', 'result.json', 'demos.json'):
+        for name in RUN_FILES:
             if (run / name).exists():
                 shutil.copy2(run / name, dst / 'runs' / run.name / name)
         runs.append(str(run))
