@@ -9,7 +9,8 @@ sct-sparse     ``- a^T R a`` + terminal (Eq. 10-11 without the shaping term, R =
                -20 spill; R see below)
 shaped         Eq. 6-9: ``15 (j_{t-1} - j_t)`` (+0.2 when j_t <= 0.065 m, the paper's 0.04
                m does not fit this scene: see below) + r_tilt / 4 with Euler-angle changes
-               of the thermos tip in the mug tip frame; terminal +200
+               of the thermos tip in the mug tip frame; terminal +200 success, -20 collision
+               (Table I's collision penalty, see below)
 sparse         terminal only (+20 success, -20 collision, -20 spill: the paper says RL-Sparse
                uses the same function as RL-SCT-Sparse; the action cost is left out as
                DESIGN.md asks)
@@ -51,6 +52,17 @@ succeed, and RL-Shaped learned to drive into the mug (seed 0: 1,118 collisions a
 in 1,250 episodes, bench/results/fig5-shaped-near-4cm).  The threshold is therefore 0.065 m
 here, the farthest of those exits rounded up; ``make_reward('shaped', {'near_distance':
 0.04})`` gives the paper's value.
+
+RL-Shaped's collision penalty
+-----------------------------
+Table I lists a penalty for collision in every phase of the RL reward function, but Eq. 9 as
+printed gives 0 for every ending but success.  With 0, a straight drive into the mug is paid by
+the distance term (some +4 over its 15-30 steps) and ends the episode at no cost, while the
++0.2 per step of hovering near the mug is worth at most 4 at the discount 0.95: RL-Shaped
+learned to drive into the mug and stayed there (bench/README.md, "Fig. 5").  RL-Shaped
+therefore gets Eq. 11's -20 for a collision, the paper's own collision penalty;
+``make_reward('shaped', {'collision': 0.0})`` gives Eq. 9 as printed.  Spills keep Eq. 9's 0:
+Table I says RL-Shaped penalises spilling by penalising rotation (Eq. 8).
 
 The distance term at a state change
 -----------------------------------
@@ -227,8 +239,9 @@ class SctParams(TerminalParams):
 class ShapedParams(TerminalParams):
     success: float = 200.0
     """Terminal reward on success (Eq. 9)."""
-    collision: float = 0.0
-    """Terminal reward on a collision (Eq. 9 gives 0 for every other ending)."""
+    collision: float = -20.0
+    """Terminal reward on a collision: -20, Eq. 11's value (Table I's "penalty for
+    collision"; Eq. 9 as printed gives 0, see "RL-Shaped's collision penalty" above)."""
     distance_gain: float = 15.0
     """Gain of 15 (j_{t-1} - j_t) in Eq. 7."""
     near_distance: float = 0.065

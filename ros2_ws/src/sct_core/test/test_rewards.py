@@ -51,7 +51,12 @@ def test_sct_shaped_terms_and_eq11_terminals():
     assert terms(paper, outcome=Outcome.SPILL)['terminal'] == 0.0
     for condition in ('sct-sparse', 'sparse'):
         assert make_reward(condition).params.value(Outcome.SPILL) == -20.0
-    assert make_reward('shaped').params.value(Outcome.SPILL) == 0.0     # Eq. 9
+    shaped = make_reward('shaped').params
+    assert shaped.value(Outcome.SPILL) == 0.0     # Eq. 9: spilling costs through Eq. 8
+    assert shaped.value(Outcome.SUCCESS) == 200.0
+    # Table I's collision penalty, at Eq. 11's value; collision 0 gives Eq. 9 as printed
+    assert shaped.value(Outcome.COLLISION) == -20.0
+    assert make_reward('shaped', {'collision': 0.0}).params.value(Outcome.COLLISION) == 0.0
 
 
 def test_sct_shaped_overrides():
@@ -135,7 +140,7 @@ def test_shaped_reward_from_poses_uses_rpy_in_the_mug_tip_frame():
                                'terminal': 200.0})
     t = dict(zip(r.names, r.terms((0.0,) * 6, None, None, False, Outcome.COLLISION, prev, now,
                                   sc)))
-    assert t['terminal'] == 0.0
+    assert t['terminal'] == -20.0
 
 
 # ------------------------------------------------------------------ the distance term at a

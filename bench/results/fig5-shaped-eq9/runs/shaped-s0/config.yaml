@@ -3,9 +3,9 @@ train:
   episodes: 1250
   stop_window: 20
   stop_success_rate: 0.9
-  seed: 2
+  seed: 0
   runs_dir: runs/bench/fig5
-  run: shaped-s2
+  run: shaped-s0
   checkpoint_every: 25
   save_replay_buffer: true
   step_timeout: 10.0
