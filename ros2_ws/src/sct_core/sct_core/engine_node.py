@@ -25,6 +25,7 @@ sct_core.engine.  Policies (see the package README):
   within response_timeout (steady time), the step is answered with terminated = true and
   outcome ABORTED, so a learner never waits forever.
 """
+import array
 import math
 import sys
 import threading
@@ -96,15 +97,13 @@ def ends_episode(msg):
 
 
 class _Pending:
-    __slots__ = ('step', 'stamp_ns', 'planned_ns', 'sent_steady', 'answered_ns',
-                 'constraints_acted')
+    __slots__ = ('step', 'stamp_ns', 'planned_ns', 'answered_ns', 'constraints_acted')
 
     def __init__(self, step, stamp, planned_ns, constraints_acted):
         self.step = step
         self.constraints_acted = constraints_acted  # of the plan that made the target
         self.stamp_ns = stamp
         self.planned_ns = planned_ns  # robot stamp of the state the step was planned from
-        self.sent_steady = time.monotonic()
         self.answered_ns = None  # robot stamp of the latest state answering the target
 
 
@@ -151,8 +150,9 @@ class SctEngineNode(Node):
         every = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(SctAction, '/sct/action', self._on_action, every)
         self.create_subscription(RobotState, '/robot/state', self._on_state, qos)
-        # Watches a pending step (step_period, response_timeout); runs only while one is.
-        self._timer = self.create_timer(0.01, self._on_timer,
+        # Watches a pending step: started with each target, it fires once response_timeout
+        # after it unless the step is answered first (no callback on a step that is answered).
+        self._timer = self.create_timer(self.response_timeout, self._on_timer,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._timer.cancel()
 
@@ -276,19 +276,21 @@ class SctEngineNode(Node):
         return pending.answered_ns - pending.planned_ns >= self._step_period_ns - slack
 
     def _on_timer(self):
+        # Reset as the pending step's target went out and cancelled when the step ends:
+        # firing means response_timeout has passed without an answer.
         with self._lock:
+            self._timer.cancel()
             pending = self._pending
             if pending is None:
-                self._timer.cancel()
                 return
-            if time.monotonic() - pending.sent_steady > self.response_timeout:
-                self._abort_step(pending)
+            self._abort_step(pending)
 
     def _finish(self, answer):
         """The robot answered the pending step: update the engine, publish the status."""
         msg, pose, scene = answer
         pending = self._pending
         self._pending = None
+        self._timer.cancel()
         result = self.engine.evaluate(pose, scene, events_from_state(msg))
         s = self._status(self._episode, pending.step)
         s.state = result.state
@@ -296,8 +298,9 @@ class SctEngineNode(Node):
         s.transition_distance = float(result.transition_distance)
         s.reward = float(result.reward)
         s.reward_term_names = list(result.reward_terms)
-        s.reward_terms = [float(v) for v in result.reward_terms.values()]
-        s.observation = [float(v) for v in result.observation]
+        # array.array: taken by the message as it is, no per-element checks.
+        s.reward_terms = array.array('d', result.reward_terms.values())
+        s.observation = array.array('d', result.observation)
         s.constraint_active = bool(pending.constraints_acted)
         s.constraints_acted = list(pending.constraints_acted)
         s.terminated = bool(result.terminated)

@@ -28,6 +28,7 @@ too (the arm holds its previous target) and the reason is in RobotState.event_de
 """
 from __future__ import annotations
 
+import array
 import sys
 import threading
 
@@ -116,6 +117,8 @@ class SimNode(Node):
         self.state_pub = self.create_publisher(RobotState, '/robot/state', qos)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', qos)
         self.outcome_pub = self.create_publisher(EpisodeOutcome, '/sct/episode_outcome', qos)
+        # Filled again for every published state (publish() serializes it at once).
+        self._state = RobotState()
         self.create_subscription(PoseStamped, '/robot/target_pose', self._on_target, qos)
         # The reset service on a node of its own with its own thread (sct_core.node_spin), so
         # the stepping path runs on the events executor; the lock keeps a reset and a step (or
@@ -138,31 +141,43 @@ class SimNode(Node):
             f'{self.judge}; waiting for /robot/reset')
 
     # -------------------------------------------------------------- messages out
-    def _state_msg(self, obs) -> RobotState:
-        msg = RobotState()
+    def _state_msg(self, obs, msg: RobotState | None = None) -> RobotState:
+        """The RobotState of `obs`, filled into `msg` when given (its names and pose objects
+        are kept while the scene's names stay the same: a step rebuilds no message)."""
+        msg = RobotState() if msg is None else msg
         msg.header.stamp = sim_time(self.sim.total_time)
         msg.header.frame_id = self.base_frame
         msg.episode = self.episode
         msg.step = obs.step
         msg.target_stamp = self.target_stamp
         se3_to_pose(obs.tool_pose, msg.tool_pose)
-        msg.object_names = list(obs.scene)
-        msg.object_poses = [se3_to_pose(p) for p in obs.scene.values()]
+        names = list(obs.scene)
+        if names != msg.object_names:
+            msg.object_names = names
+            msg.object_poses = [se3_to_pose(p) for p in obs.scene.values()]
+        else:
+            for p, pose in zip(obs.scene.values(), msg.object_poses):
+                se3_to_pose(p, pose)
         js = msg.joint_state
         js.header = msg.header
-        js.name = list(ARM_JOINTS)
-        js.position = obs.q.tolist()
-        js.velocity = obs.dq.tolist()
-        js.effort = obs.tau.tolist()
+        if not js.name:
+            js.name = list(ARM_JOINTS)
+        # array.array: taken by the message as it is, no per-element checks.
+        js.position = array.array('d', obs.q)
+        js.velocity = array.array('d', obs.dq)
+        js.effort = array.array('d', obs.tau)
         ev = obs.events
         msg.collision, msg.spill = bool(ev.collision), bool(ev.spill)
         msg.success, msg.timeout = bool(ev.success), bool(ev.timeout)
         msg.event_detail = obs.detail
         return msg
 
-    def _publish(self, obs) -> RobotState:
-        msg = self._state_msg(obs)
-        self.clock_pub.publish(ClockMsg(clock=msg.header.stamp))
+    def _publish(self, obs, fresh: bool = False) -> RobotState:
+        """Publish the state of `obs` (and the clock, markers, outcome); returns the message,
+        a new one when `fresh` (one that is kept), else the node's reused one."""
+        msg = self._state_msg(obs, None if fresh else self._state)
+        if self.clock_pub.get_subscription_count():
+            self.clock_pub.publish(ClockMsg(clock=msg.header.stamp))
         self.state_pub.publish(msg)
         if self.sim.total_time - self.markers_time >= self.sim.params.step_duration - 1e-9:
             self.markers_time = self.sim.total_time
@@ -263,7 +278,7 @@ class SimNode(Node):
         self.target_stamp = Time()
         self.markers.reset()
         self.markers_time = -1.0
-        state = self._publish(obs)
+        state = self._publish(obs, fresh=True)
         mug = obs.scene['mug_tip'].translation
         tip = obs.tool_pose.translation
         response.success = True
