@@ -31,7 +31,7 @@ import yaml
 
 import numpy as np
 
-from sct_learner.config import CONDITIONS, SacConfig, TrainConfig
+from sct_learner.config import CONDITIONS, SacConfig, TrainConfig, merged
 from sct_learner.episode_log import read_log
 from sct_learner.plots import episodes_to_rate, plot_learning_curves
 
@@ -94,16 +94,20 @@ def parse_args(argv):
                         'backend; default: the number of cores)')
     p.add_argument('--template', default='', help='template name or path (default: the '
                    "condition's)")
-    for kind in ('template', 'reward', 'sim'):
+    for kind in ('template', 'reward', 'sim', 'sac'):
+        what = 'SAC setting (sct_learner.config.SacConfig)' if kind == 'sac' else \
+            f'{kind} parameter'
         p.add_argument(f'--{kind}-param', action='append', default=[], metavar='KEY=VALUE',
-                       help=f'override a {kind} parameter (repeatable; VALUE is YAML)')
+                       help=f'override a {what} (repeatable; VALUE is YAML)')
     args = p.parse_args(argv)
     if args.jobs < 1:
         p.error(f'--jobs must be at least 1, got {args.jobs}')
     args.variant = {}
-    for kind in ('template', 'reward', 'sim'):
+    for kind in ('template', 'reward', 'sim', 'sac'):
         try:
             values = key_values(getattr(args, f'{kind}_param'), f'--{kind}-param')
+            if kind == 'sac':
+                merged(SacConfig(), values, '--sac-param')
         except ValueError as exc:
             p.error(str(exc))
         if values:
@@ -302,6 +306,23 @@ def _check_variant(out: pathlib.Path, variant: dict):
         path.write_text(json.dumps(variant, indent=1, sort_keys=True))
 
 
+def planned_runs(args, out: pathlib.Path) -> list:
+    """(condition, seed, TrainConfig, SacConfig) of every run the arguments ask for."""
+    jobs = []
+    for cond in args.conditions:
+        for seed in args.seeds_by[cond]:
+            cfg = TrainConfig(condition=cond, seed=seed, episodes=args.episodes,
+                              runs_dir=str(out), run=f'{cond}-s{seed}', progress=False,
+                              stop_window=args.window,
+                              stop_success_rate=args.threshold if args.stop else 0.0)
+            sac = merged(SacConfig(overlap=args.overlap),
+                         args.variant.get('sac_parameters', {}), '--sac-param')
+            if args.learning_starts is not None:
+                sac = dataclasses.replace(sac, learning_starts=args.learning_starts)
+            jobs.append((cond, seed, cfg, sac))
+    return jobs
+
+
 def main(argv=None):
     from rclpy.utilities import remove_ros_args
     args = parse_args(remove_ros_args(sys.argv if argv is None else argv)[1:])
@@ -311,17 +332,7 @@ def main(argv=None):
     results = {'backend': args.backend, 'episodes': args.episodes, 'threshold': args.threshold,
                'window': args.window, 'stop': args.stop, 'variant': args.variant,
                'conditions': {}}
-    jobs = []
-    for cond in args.conditions:
-        for seed in args.seeds_by[cond]:
-            cfg = TrainConfig(condition=cond, seed=seed, episodes=args.episodes,
-                              runs_dir=str(out), run=f'{cond}-s{seed}', progress=False,
-                              stop_window=args.window,
-                              stop_success_rate=args.threshold if args.stop else 0.0)
-            sac = SacConfig(overlap=args.overlap)
-            if args.learning_starts is not None:
-                sac = dataclasses.replace(sac, learning_starts=args.learning_starts)
-            jobs.append((cond, seed, cfg, sac))
+    jobs = planned_runs(args, out)
 
     say = print
 

@@ -120,3 +120,19 @@ def test_experiment_seeds_per_condition():
     for bad in ('sparse=0,1', 'shaped', 'shaped=0,x'):
         with pytest.raises(SystemExit):
             parse_args(['--conditions', 'sct-shaped,shaped', '--seeds-for', bad])
+
+
+def test_experiment_sac_settings_are_part_of_the_variant(capsys, tmp_path):
+    from sct_learner.experiment import parse_args, planned_runs
+    args = parse_args(['--conditions', 'sct-shaped', '--seeds', '0,1', '--sac-param',
+                       'bc_weight=0', '--sac-param', 'ent_coef=0.05'])
+    assert args.variant == {'sac_parameters': {'bc_weight': 0, 'ent_coef': 0.05}}
+    runs = planned_runs(args, tmp_path)
+    assert [(c, s) for c, s, _, _ in runs] == [('sct-shaped', 0), ('sct-shaped', 1)]
+    assert all(sac.bc_weight == 0.0 and sac.ent_coef == '0.05' for *_, sac in runs)
+    for bad, named in (('bc_wieght=0', "unknown key(s) bc_wieght"),
+                       ('bc_weight=abc', "'bc_weight' expects float, got 'abc'"),
+                       ('bc_weight', 'KEY=VALUE')):
+        with pytest.raises(SystemExit):
+            parse_args(['--sac-param', bad])
+        assert named in capsys.readouterr().err
