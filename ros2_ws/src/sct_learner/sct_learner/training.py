@@ -437,16 +437,28 @@ def _ent_coef(model: SAC) -> Optional[float]:
     return None
 
 
+#: Largest action size behaviour cloning fits (see behaviour_cloning).
+BC_ACTION_LIMIT = 0.98
+
+
 def behaviour_cloning(model: SAC, transitions: list, steps: int, batch_size: int,
                       seed: int) -> Optional[float]:
     """Fit SAC's actor to the demonstrated actions: `steps` Adam steps on the negative
     log-likelihood of the actions under the squashed Gaussian policy; returns the last loss
-    (None for no step)."""
+    (None for no step).
+
+    The targets are clipped to +-BC_ACTION_LIMIT.  A person (or the scripted stand-in) holds
+    an input at its end stop for whole phases, and the likelihood of an action at +-1 under a
+    tanh-squashed Gaussian is largest for a wide Gaussian, half of whose samples land at the
+    other end stop: fitted to +-1 the policy's spread in that input grows (log std +0.7 on
+    the pouring template's approach input), and its sampled actions undo the demonstration.
+    """
     if steps <= 0 or not transitions:
         return None
     import torch
     obs = torch.as_tensor(np.stack([t[0] for t in transitions]), device=model.device)
-    act = torch.as_tensor(np.stack([t[1] for t in transitions]), device=model.device)
+    act = torch.as_tensor(np.clip(np.stack([t[1] for t in transitions]), -BC_ACTION_LIMIT,
+                                  BC_ACTION_LIMIT), device=model.device)
     actor = model.actor
     rng = np.random.default_rng(seed)
     loss = None
