@@ -120,12 +120,24 @@ class ScriptedPerson:
     """The scripted stand-in for a person at the input device: the sim's scripted pour, in the
     pouring template's 3-D command space (sct_sim.scripted.SctPourScript aimed at the
     template's pour ring on the side the thermos comes from).  ``command(observation, state)``
-    is the person's command for the next step."""
+    is the person's command for the next step.
+
+    The stand-in drives at a person's steady pace, not at full input: a quarter of the full
+    input per axis while it moves the thermos, half the full tilt rate while it pours.  That
+    is the pace the pouring template's shaped reward (Eq. 10 with R = I) pays for: moving v of
+    a full input towards the mug earns 20 x 2.5 cm x v and costs v^2 per step, most at
+    v = 0.25.  Driven at full input the same pours are worth less than standing still (mean
+    discounted return -10.0 against +1.8 at this pace, 10 scenes, all successful), so a
+    learner shown them unlearns them.
+    """
 
     pour_offset: float = 0.025
     pour_height: float = 0.12
     step_translation: float = 0.025
-    tilt: float = 1.0
+    tilt: float = 0.5
+    """Tilt input while pouring (1 = the template's full tilt rate)."""
+    speed: float = 0.25
+    """Largest input per axis while moving the thermos."""
 
     @classmethod
     def for_template(cls, template) -> 'ScriptedPerson':
@@ -139,7 +151,7 @@ class ScriptedPerson:
     def __post_init__(self):
         from sct_sim.scripted import SctPourScript
         self._script = SctPourScript((0.0, self.pour_offset, self.pour_height), self.tilt, 0.0,
-                                     self.step_translation)
+                                     self.step_translation, self.speed)
 
     def command(self, observation, state: str) -> np.ndarray:
         return np.asarray(self._script(observation, state), dtype=float)

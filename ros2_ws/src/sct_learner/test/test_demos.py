@@ -94,8 +94,8 @@ class TakesOver:
         return self.given[step]
 
 
-SMALL = dict(learning_starts=50, buffer_size=5000, bc_steps=20, critic_warmup_steps=20,
-             batch_size=64)
+SMALL = dict(learning_starts=50, demo_hold_steps=50, buffer_size=5000, bc_steps=20,
+             critic_warmup_steps=20, batch_size=64)
 
 
 def test_demos_fill_the_buffer_and_an_intervention_enters_it_marked(tmp_path, shaped_demos):
@@ -141,3 +141,51 @@ def test_half_of_each_minibatch_is_the_persons():
     picked = buf.sample(200).observations[:, 0].numpy()
     assert np.sum(picked < 10) >= 100        # 100 drawn from the 10 person's, + uniform ones
     assert np.sum(picked < 10) < 110
+
+
+def test_behaviour_cloning_keeps_the_policy_narrow_at_an_input_held_at_its_end_stop():
+    # A person at full input holds the approach input at its end stop; fitted to +-1 itself,
+    # a squashed Gaussian's likelihood grows with its spread, and half its samples land at
+    # the other end stop.
+    import dataclasses
+    import torch
+    from stable_baselines3 import SAC
+    from sct_learner.training import behaviour_cloning
+    backend = InProcessBackend('sct-shaped')
+    person = dataclasses.replace(ScriptedPerson.for_template(backend.engine.template),
+                                 speed=1.0, tilt=1.0)
+    demos = scripted_demos(backend, [11, 12], person)
+    transitions = all_transitions(demos, replay_engine('sct-shaped'))
+    actions = np.stack([t[1] for t in transitions])
+    assert (np.abs(actions) >= 0.999).mean(axis=0).max() > 0.9
+    env = SctGymEnv(InProcessBackend('sct-shaped'))
+    sac = SacConfig(buffer_size=1000)
+    torch.set_num_threads(sac.torch_threads)
+    model = SAC('MlpPolicy', env, seed=0, **sac.sb3_kwargs('sct-shaped'))
+    behaviour_cloning(model, transitions, sac.bc_steps, sac.batch_size, 0)
+    obs = torch.as_tensor(np.stack([t[0] for t in transitions]))
+    with torch.no_grad():
+        _, log_std, _ = model.actor.get_action_dist_params(obs)
+        sampled = model.actor(obs, deterministic=False).numpy()
+    assert log_std.mean(dim=0).max() < -1.0, log_std.mean(dim=0)
+    # sampled actions keep the demonstrated direction of every held input
+    held = np.abs(actions) >= 0.999
+    assert (np.sign(sampled[held]) == np.sign(actions[held])).mean() > 0.95
+
+
+def test_the_stand_ins_pours_are_worth_more_than_standing_still(shaped_demos):
+    # At the person's pace the shaped reward pays for the demonstrated motion (at full input
+    # each step costs more than its progress earns, and the learner unlearns the pours).
+    demos, _ = shaped_demos
+    transitions = all_transitions(demos, replay_engine('sct-shaped'))
+    gamma = SacConfig().gamma
+    returns, ret, k = [], 0.0, 0
+    for _, _, reward, _, terminated, truncated in transitions:
+        ret += gamma ** k * reward
+        k += 1
+        if terminated or truncated:
+            returns.append(ret)
+            ret, k = 0.0, 0
+    assert [d.outcome for d in demos] == ['success', 'success']
+    assert min(returns) > 0.0, returns
+    assert max(abs(a).max() for d in demos for a in d.actions) <= 0.5

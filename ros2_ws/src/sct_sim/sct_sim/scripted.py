@@ -131,7 +131,8 @@ class SctPourScript:
     """A scripted policy for the pouring SCT: 3-D actions from the SCT observation.
 
     In Translational and Tilt it heads straight for `goal` (the thermos-tip position in the
-    mug-tip frame, e.g. a point of the template's pour ring) at up to one full action per axis;
+    mug-tip frame, e.g. a point of the template's pour ring) at up to `speed` (1 = a full
+    action) per axis;
     in Pour it tilts towards the mug with the input `tilt` (the scalar projection, 1 = the
     template's full tilt rate) while holding the z input `z`.  Used to map the envelope of safe
     pours (bench/pour_envelope.py) and to test the path from actions to ball fates.
@@ -142,10 +143,13 @@ class SctPourScript:
     z: float = 0.0
     step_translation: float = 0.025
     """The template's translation per step at a unit input (m)."""
+    speed: float = 1.0
+    """Largest input per axis while heading for the goal (0-1]."""
 
     def __call__(self, observation, state: str) -> np.ndarray:
         o = np.asarray(observation, dtype=float)
         if state != 'pour':
-            return np.clip((np.asarray(self.goal) - o[:3]) / self.step_translation, -1.0, 1.0)
+            return np.clip((np.asarray(self.goal) - o[:3]) / self.step_translation,
+                           -self.speed, self.speed)
         h = -o[:2] / max(float(np.linalg.norm(o[:2])), 1e-9)
         return np.array([h[0] * self.tilt, h[1] * self.tilt, self.z])
