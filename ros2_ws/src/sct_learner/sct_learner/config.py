@@ -33,7 +33,7 @@ class SacConfig:
     learning_starts: int = 1000
     """Environment steps collected with the initial policy before learning starts.  A run
     that starts from demonstrations acts with its policy from the first step and trains its
-    critics from there, and holds the policy's own updates until this step."""
+    critics from there (see demo_hold_steps)."""
     batch_size: int = 256
     """Minibatch size of a gradient step."""
     learning_rate: float = 3e-4
@@ -62,6 +62,13 @@ class SacConfig:
     """Weight of the behaviour-cloning term (mean squared difference between the policy's
     action and the person's, on the person's transitions) in every policy update of a run
     that started from demonstrations; 0: plain SAC updates."""
+    demo_hold_steps: int = 250
+    """Steps a run that starts from demonstrations acts with its policy held (the critics
+    learning) before the policy's own updates start: some two episodes, so that the first
+    updates follow critics that have seen the policy act.  learning_starts' 1000 steps are a
+    random warm-up that fills an empty buffer; held that long, the behaviour-cloned policy
+    repeats its misses for some eight episodes (RL-SCT-Shaped with 5 demonstrations: 37, 52
+    episodes to 0.9 on seeds 0 and 1 with 1000, 34 and 31 with 250)."""
     critic_warmup_steps: int = 2000
     """SAC updates on the demonstrations with the policy held, after the behaviour cloning and
     before the first step (the critics learn the demonstrated policy's value); 0: none."""

@@ -314,12 +314,12 @@ def add_demos(model: SAC, run: Run, transitions: list, sources: list):
        updates with the policy and the entropy coefficient held);
     4. from the first step the policy acts (no random warm-up: the buffer is not empty) and
        the critics keep learning, while the policy and the entropy coefficient stay held
-       until ``learning_starts`` steps: their first updates follow critics that have seen the
+       until ``demo_hold_steps`` steps: their first updates follow critics that have seen the
        policy act, not only the demonstrations;
     5. from then on each policy update carries a behaviour-cloning term on the person's
        transitions (``bc_weight``, ``_BehaviourRegularized``).
 
-    Returns the held optimizers, for ``release_policy`` at ``learning_starts``.
+    Returns the held optimizers, for ``release_policy`` at ``demo_hold_steps``.
     """
     from sct_learner.demos import prefill
     n = prefill(model.replay_buffer, transitions, person=True)
@@ -337,7 +337,7 @@ def add_demos(model: SAC, run: Run, transitions: list, sources: list):
         {'episodes': len(sources), 'transitions': n, 'bc_steps': run.sac.bc_steps,
          'bc_final_loss': loss, 'critic_warmup_steps': run.sac.critic_warmup_steps,
          'ent_coef_after_warmup': _ent_coef(model),
-         'policy_held_until_step': run.sac.learning_starts, 'bc_weight': run.sac.bc_weight,
+         'policy_held_until_step': run.sac.demo_hold_steps, 'bc_weight': run.sac.bc_weight,
          'sources': sources}, indent=1))
     return held
 
@@ -501,13 +501,13 @@ def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg:
             fresh_model = not (resume and run.has_checkpoint())
             if demos and fresh_model:
                 callback.held = add_demos(model, run, *demos)
-                callback.release_at = run.sac.learning_starts
+                callback.release_at = run.sac.demo_hold_steps
             elif demos or (run.dir / 'demos.json').exists():
                 # a run resumed from a checkpoint that holds the demonstrations goes on as it
                 # began
-                if model.num_timesteps < run.sac.learning_starts:
+                if model.num_timesteps < run.sac.demo_hold_steps:
                     callback.held = hold_policy(model)
-                    callback.release_at = run.sac.learning_starts
+                    callback.release_at = run.sac.demo_hold_steps
                 else:
                     regularize_policy(model, run.sac.bc_weight, run.sac.batch_size, cfg.seed)
             env.on_episode_end = callback.log_episode
