@@ -120,7 +120,7 @@ bench-fig5: setup
 	python bench/collect_results.py runs/bench/fig5 bench/results/fig5 --command "$(FIG5_CMD)"
 
 DEMOS_CMD := python -m sct_learner.experiment --conditions sct-shaped,sct-sparse \
-	--seeds 0,1,2,3,4 --episodes 80 --stop --demos 5 --jobs 2 --random-episodes 5 \
+	--seeds 0,1,2,3,4 --episodes 150 --stop --demos 5 --jobs 2 --random-episodes 5 \
 	--out runs/demos
 bench-demos: setup
 	$(ENV); export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 1 ))}
