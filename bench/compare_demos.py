@@ -37,6 +37,23 @@ def outcomes_without(path: pathlib.Path, condition: str) -> dict:
     return out
 
 
+def mean_line(cond: str, pairs: list) -> str:
+    """The issue's measure for one condition: mean episodes to the threshold with and without
+    demonstrations over the seeds that have both; a run that did not get there counts as its
+    length, and the mean is then a lower bound ('at least')."""
+    with_ = [r if r is not None else n for r, _, n, _ in pairs]
+    without = [b if b is not None else n for _, b, _, n in pairs]
+    low_with = '' if all(r is not None for r, *_ in pairs) else 'at least '
+    low_without = '' if all(b is not None for _, b, *_ in pairs) else 'at least '
+    mw, mo = sum(with_) / len(with_), sum(without) / len(without)
+    bound = {('', ''): '', ('', 'at least '): 'at most ', ('at least ', ''): 'at least '}
+    key = (low_with, low_without)
+    ratio = f'{bound[key]}{mw / mo:.2f}' if key in bound else 'unknown'
+    return (f'- {cond}, {len(pairs)} seeds: mean episodes to the threshold with '
+            f'demonstrations {low_with}{mw:.1f}, without {low_without}{mo:.1f}; ratio {ratio} '
+            f'(goal <= 0.5)')
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('results', type=pathlib.Path, help='results.json of the demo experiment')
@@ -56,11 +73,16 @@ def main(argv=None):
              f'(budget {budget}) | successes in the first {budget} | collisions | without: '
              f'episodes to {threshold:.2f} | without: successes in the first {budget} | at most '
              f'half |', '|---|---|---|---|---|---|---|---|']
+    means = []
     for cond, runs in res['conditions'].items():
+        pairs = []
         for seed, r in runs.items():
             o = r['outcomes']
             reached = episodes_to_rate(o, threshold, window)
             base = without.get(cond, {}).get(int(seed))
+            if base is not None:
+                pairs.append((reached, episodes_to_rate(base, threshold, window), len(o),
+                              len(base)))
             if base is None:
                 base_text, base_succ, half = '-', '-', '-'
             else:
@@ -78,7 +100,9 @@ def main(argv=None):
             lines.append(f'| {cond} | {seed} | {reached if reached is not None else "not reached"}'
                          f' | {o[:budget].count("success")} | {o.count("collision")} | '
                          f'{base_text} | {base_succ} | {half} |')
-    text = '\n'.join(lines) + '\n'
+        if pairs:
+            means.append(mean_line(cond, pairs))
+    text = '\n'.join(lines + [''] + means) + '\n'
     print(text)
     if args.out:
         args.out.write_text(text)

@@ -64,3 +64,16 @@ def test_restored_runs_are_not_trained_again(tmp_path):
     after = json.loads((again / 'results.json').read_text())
     assert after['conditions'] == collected['conditions']
 
+
+
+def test_demo_comparison_gives_the_mean_ratio_and_says_when_it_is_a_bound():
+    sys.path.insert(0, str(ROOT / 'bench'))
+    from compare_demos import mean_line
+    # (with, without, episodes run with, episodes run without); None: never reached
+    line = mean_line('sct-shaped', [(30, 70, 30, 300), (40, 80, 40, 300)])
+    assert 'with demonstrations 35.0, without 75.0; ratio 0.47' in line
+    line = mean_line('sct-sparse', [(100, None, 100, 700)])
+    assert 'without at least 700.0; ratio at most 0.14' in line
+    line = mean_line('sct-sparse', [(None, 300, 150, 300)])
+    assert 'with demonstrations at least 150.0' in line and 'ratio at least 0.50' in line
+    assert 'ratio unknown' in mean_line('x', [(None, None, 150, 700)])
