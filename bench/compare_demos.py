@@ -46,9 +46,10 @@ def mean_line(cond: str, pairs: list) -> str:
     low_with = '' if all(r is not None for r, *_ in pairs) else 'at least '
     low_without = '' if all(b is not None for _, b, *_ in pairs) else 'at least '
     mw, mo = sum(with_) / len(with_), sum(without) / len(without)
-    bound = {('', ''): '', ('', 'at least '): 'at most ', ('at least ', ''): 'at least '}
-    key = (low_with, low_without)
-    ratio = f'{bound[key]}{mw / mo:.2f}' if key in bound else 'unknown'
+    if low_with and low_without:
+        ratio = 'unknown'
+    else:
+        ratio = f'{"at least " if low_with else "at most " if low_without else ""}{mw / mo:.2f}'
     return (f'- {cond}, {len(pairs)} seeds: mean episodes to the threshold with '
             f'demonstrations {low_with}{mw:.1f}, without {low_without}{mo:.1f}; ratio {ratio} '
             f'(goal <= 0.5)')
@@ -80,13 +81,11 @@ def main(argv=None):
             o = r['outcomes']
             reached = episodes_to_rate(o, threshold, window)
             base = without.get(cond, {}).get(int(seed))
-            if base is not None:
-                pairs.append((reached, episodes_to_rate(base, threshold, window), len(o),
-                              len(base)))
             if base is None:
                 base_text, base_succ, half = '-', '-', '-'
             else:
                 b = episodes_to_rate(base, threshold, window)
+                pairs.append((reached, b, len(o), len(base)))
                 base_text = str(b) if b is not None else f'not yet ({len(base)} episodes)'
                 base_succ = str(base[:budget].count('success'))
                 if reached is None:

@@ -158,7 +158,7 @@ def test_behaviour_cloning_keeps_the_policy_narrow_at_an_input_held_at_its_end_s
     transitions = all_transitions(demos, replay_engine('sct-shaped'))
     actions = np.stack([t[1] for t in transitions])
     assert (np.abs(actions) >= 0.999).mean(axis=0).max() > 0.9
-    env = SctGymEnv(InProcessBackend('sct-shaped'))
+    env = SctGymEnv(backend)
     sac = SacConfig(buffer_size=1000)
     torch.set_num_threads(sac.torch_threads)
     model = SAC('MlpPolicy', env, seed=0, **sac.sb3_kwargs('sct-shaped'))
