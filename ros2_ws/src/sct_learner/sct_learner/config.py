@@ -67,8 +67,9 @@ class SacConfig:
     learning) before the policy's own updates start: some two episodes, so that the first
     updates follow critics that have seen the policy act.  learning_starts' 1000 steps are a
     random warm-up that fills an empty buffer; held that long, the behaviour-cloned policy
-    repeats its misses for some eight episodes (RL-SCT-Shaped with 5 demonstrations: 37, 52
-    episodes to 0.9 on seeds 0 and 1 with 1000, 34 and 31 with 250)."""
+    repeats its misses for some eight episodes (RL-SCT-Shaped with 5 demonstrations, seeds
+    0-4: 52.6 episodes to 0.9 on average held 1000 steps, bench/results/demos-hold1000; 38.4
+    held 250, bench/results/demos)."""
     critic_warmup_steps: int = 2000
     """SAC updates on the demonstrations with the policy held, after the behaviour cloning and
     before the first step (the critics learn the demonstrated policy's value); 0: none."""

@@ -126,9 +126,8 @@ class ScriptedPerson:
     input per axis while it moves the thermos, half the full tilt rate while it pours.  That
     is the pace the pouring template's shaped reward (Eq. 10 with R = I) pays for: moving v of
     a full input towards the mug earns 20 x 2.5 cm x v and costs v^2 per step, most at
-    v = 0.25.  Driven at full input the same pours are worth less than standing still (mean
-    discounted return -10.0 against +1.8 at this pace, 10 scenes, all successful), so a
-    learner shown them unlearns them.
+    v = 0.25.  At full input each step costs twice what it earns, and a learner shown such
+    pours unlearns them (test_demos: the stand-in's pours are worth more than standing still).
     """
 
     pour_offset: float = 0.025

@@ -450,8 +450,9 @@ def behaviour_cloning(model: SAC, transitions: list, steps: int, batch_size: int
     The targets are clipped to +-BC_ACTION_LIMIT.  A person (or the scripted stand-in) holds
     an input at its end stop for whole phases, and the likelihood of an action at +-1 under a
     tanh-squashed Gaussian is largest for a wide Gaussian, half of whose samples land at the
-    other end stop: fitted to +-1 the policy's spread in that input grows (log std +0.7 on
-    the pouring template's approach input), and its sampled actions undo the demonstration.
+    other end stop: fitted to +-1 the policy's spread in that input grows (its log std ends
+    above 0 on the pouring template's approach input; test_demos), and its sampled actions
+    undo the demonstration.
     """
     if steps <= 0 or not transitions:
         return None
