@@ -16,7 +16,7 @@ from .engine import (CLAMPED, OK, REJECTED, Evaluation, Plan, SctEngine, StepRes
                      default_template_for, sanitize_action)
 from .geometry import Scene, pose
 from .loader import TemplateError, load_template, load_template_text, template_path
-from .rewards import CONDITIONS, Events, Outcome, make_reward, normalize_condition
+from .rewards import CONDITIONS, Events, Outcome, make_reward, normalize_condition, uses_sct
 from .template import (ActiveConstraint, ConstraintEffect, InputMapping, SctState, Template,
                        Transition, TransitionDistance)
 
@@ -25,5 +25,5 @@ __all__ = [
     'InputMapping', 'OK', 'Outcome', 'Plan', 'REJECTED', 'Scene', 'SctEngine', 'SctState',
     'StepResult', 'Template', 'TemplateError', 'Transition', 'TransitionDistance',
     'default_template_for', 'load_template', 'load_template_text', 'make_reward',
-    'normalize_condition', 'pose', 'sanitize_action', 'template_path',
+    'normalize_condition', 'pose', 'sanitize_action', 'template_path', 'uses_sct',
 ]

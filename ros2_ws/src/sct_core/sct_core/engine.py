@@ -26,8 +26,7 @@ import pinocchio as pin
 
 from .geometry import Scene, observation
 from .template import ConstraintEffect
-from .rewards import (NO_EVENTS, TERMINAL, TRUNCATING, Events, Outcome, make_reward,
-                      normalize_condition)
+from .rewards import NO_EVENTS, TERMINAL, TRUNCATING, Events, Outcome, make_reward, uses_sct
 
 __all__ = ['CLAMPED', 'Evaluation', 'Events', 'OK', 'Plan', 'REJECTED', 'SctEngine',
            'StepResult', 'default_template_for', 'sanitize_action']
@@ -136,7 +135,7 @@ class StepResult:
 
 def default_template_for(condition):
     """'pouring' for the SCT conditions, 'none' for the baselines without SCT."""
-    return 'pouring' if normalize_condition(condition).startswith('sct-') else 'none'
+    return 'pouring' if uses_sct(condition) else 'none'
 
 
 _OUTCOME_NAMES = {o: o.name.lower() for o in Outcome}

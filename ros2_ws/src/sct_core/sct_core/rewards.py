@@ -98,6 +98,12 @@ def normalize_condition(condition):
     return name
 
 
+def uses_sct(condition) -> bool:
+    """True for the conditions that act through an SCT (sct-shaped, sct-sparse), False for the
+    baselines (shaped, sparse)."""
+    return normalize_condition(condition).startswith('sct-')
+
+
 class Outcome(enum.IntEnum):
     """How an episode ended; the values equal sct_msgs/EpisodeOutcome.OUTCOME_*."""
 

@@ -281,12 +281,16 @@ def graph_nodes(opts: GraphOptions) -> list[NodeSpec]:
     opts = opts.validate()
     if not opts.run_name:
         raise ValueError('the run has no name: pass the options through resolved() first')
-    template = 'pouring' if opts.condition.startswith('sct-') else 'none'
+    from sct_core.engine import default_template_for
+    from sct_core.rewards import uses_sct
+    template = default_template_for(opts.condition)
     nodes = [NodeSpec('engine', 'sct_core', 'sct_engine', parameters={
         'template': template, 'condition': opts.condition, **engine_timing(opts)})]
     if opts.robot == 'sim':
+        # The baselines explore without the arm's clearance filter (sct_sim.pouring.sim_params_for).
         nodes.append(NodeSpec('sim', 'sct_sim', 'sim', parameters={
-            'mode': opts.sim_mode, 'seed': opts.seed, 'judge': opts.feedback == 'sim'}))
+            'mode': opts.sim_mode, 'seed': opts.seed, 'judge': opts.feedback == 'sim',
+            'clearance_filter': uses_sct(opts.condition)}))
     else:
         nodes.append(NodeSpec('bridge', 'sct_sim', 'sara_bridge', parameter_files=tuple(
             [opts.bridge_config] if opts.bridge_config else [])))

@@ -106,6 +106,14 @@ def test_parameters_reach_the_nodes_with_their_types():
         parameter_text([1, 2])
 
 
+@pytest.mark.parametrize('condition,guarded', [('sct-shaped', True), ('sct-sparse', True),
+                                               ('shaped', False), ('sparse', False)])
+def test_the_sim_guards_the_arm_in_the_sct_conditions_only(condition, guarded):
+    opts = resolved(GraphOptions(condition=condition))
+    sim = next(n for n in graph_nodes(opts) if n.label == 'sim')
+    assert sim.parameters['clearance_filter'] is guarded
+
+
 @pytest.mark.parametrize('robot,values,message', [
     ('sim', {'seed': 'three'}, "seed expects an integer, got 'three'"),
     ('sim', {'condition': 'sct'}, "condition 'sct' is not one of"),

@@ -15,9 +15,11 @@ Both execute the same library code, and the in-process backend passes poses thro
 message conversion (``sct_core.msg_poses``) the nodes use, so for one seed and one action sequence
 the two produce the same transitions.
 
-- The condition ('sct-shaped', 'sct-sparse', 'shaped', 'sparse') selects the reward and, through
-  ``sct_core.engine.default_template_for``, the template: 'pouring' (3 inputs) for the SCT
-  conditions, 'none' (6 inputs: an end-effector velocity) for the baselines.
+- The condition ('sct-shaped', 'sct-sparse', 'shaped', 'sparse') selects the reward, through
+  ``sct_core.engine.default_template_for`` the template: 'pouring' (3 inputs) for the SCT
+  conditions, 'none' (6 inputs: an end-effector velocity) for the baselines, and through
+  ``sct_sim.pouring.sim_params_for`` the simulation (the baselines without the arm's
+  clearance filter).
 - Observation: the thermos-tip pose in the mug-tip frame, [x, y, z, rotation vector] (float32).
 - ``terminated``: success, spill or collision; ``truncated``: the robot's step limit
   (SimParams.max_steps in the sim).  They are never both true.
@@ -221,7 +223,9 @@ class InProcessBackend:
     template: template name or path (default: the condition's); template_parameters and
     reward_overrides: mappings that override the template's parameters and the reward's
     (as the engine node's ``template_overrides`` / ``reward_overrides``); sim_params: a
-    ``sct_sim.pouring.SimParams`` or a mapping of its fields; seed: seed of the scene
+    ``sct_sim.pouring.SimParams``, or a mapping of the fields that differ from the condition's
+    simulation (``sct_sim.pouring.sim_params_for``: the baselines without the arm's clearance
+    filter); seed: seed of the scene
     generator for resets without a seed of their own; action_scale: the engine's.
     """
 
@@ -233,13 +237,13 @@ class InProcessBackend:
         from sct_core.msg_poses import message_roundtrip
         from sct_core.rewards import make_reward
         from sct_core.loader import load_template
-        from sct_sim.pouring import PouringSim, SimParams
+        from sct_sim.pouring import PouringSim, sim_params_for
 
         tpl = load_template(template or default_template_for(condition), template_parameters)
         self.engine = SctEngine(tpl, make_reward(condition, reward_overrides, tpl.target_frame),
                                 action_scale)
-        if isinstance(sim_params, dict):
-            sim_params = SimParams(**sim_params)
+        if sim_params is None or isinstance(sim_params, dict):
+            sim_params = sim_params_for(condition, **(sim_params or {}))
         self.sim = PouringSim(sim_params, np.random.default_rng(seed))
         self.n_inputs = self.engine.n_inputs
         self._roundtrip = message_roundtrip

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 import pinocchio as pin
-from sct_core import Events
+from sct_core import Events, uses_sct
 
 from sct_sim import robot as robot_mod
 from sct_sim import scene as scene_mod
@@ -74,7 +74,8 @@ class SimParams:
     clearance: ClearanceParams | None = field(default_factory=_sim_clearance)
     """Clearance filter of the commanded arm configuration against the table and the mug
     (sct_sim.safety_filter); None: no filter.  By default it guards the arm and the thermos's
-    mount and leaves the thermos to the SCT."""
+    mount and leaves the thermos to the SCT; the baseline conditions run without it
+    (sim_params_for)."""
 
     def __post_init__(self):
         if not 0 < self.timestep <= 0.01:
@@ -117,6 +118,23 @@ class SimParams:
     def step_duration(self) -> float:
         """Simulated time of one RL step (s)."""
         return self.ticks_per_step / self.control_rate
+
+
+def sim_params_for(condition: str, **fields) -> SimParams:
+    """The simulation of an experimental condition, with `fields` of SimParams changed.
+
+    The SCT conditions run with the clearance filter guarding the arm and the thermos's mount
+    (the template keeps the thermos off the table and the mug and knows nothing of the arm).
+    The baselines run without it (``clearance`` None), as the paper's do: they explore
+    unconstrained, and an arm that touches the table or the mug ends the episode as a
+    collision.  With the filter, a baseline policy that pressed the wrist towards the table
+    was held there without a collision and without reward, step after step, until the step
+    limit: a resting place the paper's baselines never had (bench/README.md, "Fig. 5").
+    ``clearance`` in `fields` decides for either kind.
+    """
+    if not uses_sct(condition):
+        fields.setdefault('clearance', None)
+    return SimParams(**fields)
 
 
 @dataclass
@@ -332,7 +350,7 @@ class PouringSim:
 
     def _place_balls(self) -> None:
         """Stack the two balls on the thermos floor (the bore is too narrow for them side by side)."""
-        m, d, ix = self.model, self.data, self.index
+        d, ix = self.data, self.index
         shape, r = scene_mod.THERMOS_SHAPE, scene_mod.BALL_RADIUS
         lateral = shape.inner_radius - r - 0.001
         rise = np.sqrt((2 * r) ** 2 - (2 * lateral) ** 2) + 0.002

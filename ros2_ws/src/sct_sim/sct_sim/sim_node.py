@@ -29,6 +29,7 @@ too (the arm holds its previous target) and the reason is in RobotState.event_de
 from __future__ import annotations
 
 import array
+import dataclasses
 import sys
 import threading
 
@@ -66,6 +67,9 @@ PARAMETERS = tuple(Param(*p) for p in (
     ('base_frame', 'base', 'frame_id of the robot base frame that poses are expressed in'),
     ('judge', True, 'publish /sct/episode_outcome when an episode ends (off when a person '
                     'judges with the operator node)'),
+    ('clearance_filter', True, "guard the arm and the thermos's mount with the clearance "
+                               "filter (off for the baseline conditions: "
+                               "sct_sim.pouring.sim_params_for)"),
 ))
 
 
@@ -103,6 +107,8 @@ class SimNode(Node):
         self.base_frame = values['base_frame']
         self.judge = values['judge']
         params = SimParams(max_steps=values['max_steps'], ticks_per_step=values['ticks_per_step'])
+        if not values['clearance_filter']:
+            params = dataclasses.replace(params, clearance=None)
         rng = np.random.default_rng(seed if seed >= 0 else None)
         self.sim = PouringSim(params, rng)
         self.episode = None

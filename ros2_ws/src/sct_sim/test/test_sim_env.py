@@ -136,3 +136,25 @@ def test_driving_into_the_table_collides_without_the_sct_and_is_prevented_with_i
     # The thermos came down to the table and stopped above it.
     bottom = env.backend.sim.observation().tool_pose.translation[2] - 0.15
     assert 0.0 < bottom < 0.05
+
+
+def press_the_wrist_down(env, seed=3):
+    """The learned RL-Shaped motion of bench/README.md's "Fig. 5": down and towards the mug,
+    the wrist leading, until the episode ends."""
+    env.reset(seed=seed)
+    a = np.array([-0.4, -0.2, -0.75, 0.0, -0.15, 0.3], dtype=np.float32)
+    while True:
+        _, _, terminated, truncated, info = env.step(a)
+        if terminated or truncated:
+            return info
+
+
+def test_the_baselines_explore_without_the_arm_guard_so_the_wrist_collides_instead_of_resting():
+    # A mapping of SimParams fields keeps the condition's unguarded arm.
+    info = press_the_wrist_down(SctGymEnv.in_process('shaped', sim_params={'max_steps': 40}))
+    assert info['outcome'] == 'collision' and info['detail'] == 'link5 touched table'
+    # With the clearance filter the wrist stops 10 mm above the table and rests there, held,
+    # without an event, until the step limit.
+    info = press_the_wrist_down(SctGymEnv.in_process('shaped', sim_params=SimParams(max_steps=40)))
+    assert info['outcome'] == 'timeout' and info['clearance_action'] == 'held'
+    assert SctGymEnv.in_process('sct-sparse').backend.sim.clearance is not None
