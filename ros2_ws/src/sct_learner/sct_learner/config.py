@@ -73,6 +73,13 @@ class SacConfig:
     critic_warmup_steps: int = 2000
     """SAC updates on the demonstrations with the policy held, after the behaviour cloning and
     before the first step (the critics learn the demonstrated policy's value); 0: none."""
+    critic_layer_norm: bool = False
+    """LayerNorm after each hidden layer of the critics (sct_learner.policies.LayerNormSACPolicy);
+    off: SB3's plain MLP critics, the paper's.  Meant for runs from demonstrations: a plain
+    critic fitted to a few hundred demonstrated transitions extrapolates freely to the actions
+    they lack, and the policy, released from the demonstrations, follows it away from them;
+    LayerNorm bounds that (as RLPD finds).  bench/README.md, "Learning from demonstrations",
+    measures it with and without demonstrations."""
     torch_threads: int = 1
     """CPU threads of torch.  One is fastest for these small networks: more threads spin
     against the sim and the other nodes for the same cores (measured 15x slower with 2).

@@ -33,6 +33,7 @@ from sct_sim.env import SctGymEnv
 from sct_learner.episode_log import EpisodeLog, EpisodeRecord
 from sct_learner.overlapped import OverlappedSAC, buffer_lock, join_learner
 from sct_learner.plots import episodes_to_rate, plot_learning_curves
+from sct_learner.policies import LayerNormSACPolicy
 
 
 def default_run_name(cfg: TrainConfig) -> str:
@@ -292,7 +293,8 @@ def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
         if buffer.exists():
             model.load_replay_buffer(buffer)
     else:
-        model = algorithm('MlpPolicy', env, seed=run.train.seed, tensorboard_log=tb, verbose=0,
+        policy = LayerNormSACPolicy if run.sac.critic_layer_norm else 'MlpPolicy'
+        model = algorithm(policy, env, seed=run.train.seed, tensorboard_log=tb, verbose=0,
                     replay_buffer_class=MarkedReplayBuffer,
                     replay_buffer_kwargs={'person_fraction': run.sac.person_fraction},
                     **run.sac.sb3_kwargs(run.train.condition))
@@ -338,6 +340,7 @@ def add_demos(model: SAC, run: Run, transitions: list, sources: list):
          'bc_final_loss': loss, 'critic_warmup_steps': run.sac.critic_warmup_steps,
          'ent_coef_after_warmup': _ent_coef(model),
          'policy_held_until_step': run.sac.demo_hold_steps, 'bc_weight': run.sac.bc_weight,
+         'critic_layer_norm': isinstance(model.policy, LayerNormSACPolicy),
          'sources': sources}, indent=1))
     return held
 

@@ -116,3 +116,25 @@ def test_a_crash_between_checkpoint_and_log_is_completed_on_resume(tmp_path):
     episodes = [json.loads(line)['episode'] for line in log.read_text().splitlines()]
     assert episodes == [1, 2, 3]
     assert _buffered(tmp_path / 'ck') == _logged(tmp_path / 'ck')[0] == 3 * STEPS
+
+
+def test_layer_norm_critics_learn_and_come_back_from_a_checkpoint(tmp_path):
+    import torch
+    from stable_baselines3 import SAC
+    cfg = TrainConfig(episodes=2, run='ln', runs_dir=str(tmp_path), checkpoint_every=1,
+                      tensorboard=False, progress=False, stop_success_rate=0.0)
+    sac = SacConfig(buffer_size=500, learning_starts=4, batch_size=4, critic_layer_norm=True)
+    result = train(_make_env, cfg, sac)
+
+    def norms(model):
+        return [m for m in model.critic.modules() if isinstance(m, torch.nn.LayerNorm)], \
+            [m for m in model.critic_target.modules() if isinstance(m, torch.nn.LayerNorm)]
+
+    model = SAC.load(result.run_dir / 'model.zip')
+    critic, target = norms(model)
+    assert len(critic) == len(target) == 4         # two hidden layers in each of two critics
+    assert any(not torch.equal(n.weight, torch.ones_like(n.weight)) for n in critic)
+    # A resumed run reads the setting from its config and goes on with the same critics.
+    more = TrainConfig(**{**cfg.__dict__, 'episodes': 3})
+    result = train(_make_env, more, SacConfig(buffer_size=500), resume=True)
+    assert len(norms(SAC.load(result.run_dir / 'model.zip'))[0]) == 4

@@ -112,6 +112,7 @@ def test_demos_fill_the_buffer_and_an_intervention_enters_it_marked(tmp_path, sh
           demos=(transitions, [{'source': d.source} for d in demos]))
     info = json.loads((tmp_path / 'r' / 'demos.json').read_text())
     assert info['transitions'] == len(transitions) and info['episodes'] == 2
+    assert info['critic_layer_norm'] is False         # SacConfig's default
     record = json.loads((tmp_path / 'r' / 'episodes.jsonl').read_text().splitlines()[0])
     assert record['intervention_steps'] == 15
     from stable_baselines3.common.save_util import load_from_pkl
