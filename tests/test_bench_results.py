@@ -65,7 +65,6 @@ def test_restored_runs_are_not_trained_again(tmp_path):
     assert after['conditions'] == collected['conditions']
 
 
-
 def test_demo_comparison_gives_the_mean_ratio_and_says_when_it_is_a_bound():
     sys.path.insert(0, str(ROOT / 'bench'))
     from compare_demos import mean_line
