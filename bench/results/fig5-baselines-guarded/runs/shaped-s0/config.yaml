@@ -1,0 +1,37 @@
+train:
+  condition: shaped
+  episodes: 1250
+  stop_window: 20
+  stop_success_rate: 0.9
+  seed: 0
+  runs_dir: runs/bench/fig5
+  run: shaped-s0
+  checkpoint_every: 25
+  save_replay_buffer: true
+  step_timeout: 10.0
+  reset_timeout: 60.0
+  outcome_timeout: 0.0
+  feedback: sim
+  teleop: 'off'
+  tensorboard: true
+  progress: false
+sac:
+  buffer_size: 1000000
+  gamma: 0.95
+  tau: 0.02
+  train_freq: 8
+  gradient_steps: 8
+  learning_starts: 1000
+  batch_size: 256
+  learning_rate: 0.0003
+  hidden_sct: 64
+  hidden_no_sct: 150
+  ent_coef: auto
+  device: cpu
+  person_fraction: 0.5
+  bc_steps: 1000
+  demo_ent_coef: 0.1
+  bc_weight: 2.5
+  critic_warmup_steps: 2000
+  torch_threads: 1
+  overlap: false
