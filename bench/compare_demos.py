@@ -6,7 +6,8 @@
 
 `--without CONDITION=PATH`: the runs without demonstrations of that condition, either an
 experiment's results.json or its --out folder (then every <condition>-s<seed>/episodes.jsonl is
-read, finished or not: a run still under way counts as "not yet, after N episodes").  The
+read, finished or not: a run that has not got there, finished or still under way, counts as
+"not in N episodes").  The
 threshold and window are those of the demonstration experiment.  Prints and writes a Markdown
 table; "at most half" is the issue's target (with demos <= half of without, per seed and in the
 mean).
@@ -86,7 +87,7 @@ def main(argv=None):
             else:
                 b = episodes_to_rate(base, threshold, window)
                 pairs.append((reached, b, len(o), len(base)))
-                base_text = str(b) if b is not None else f'not yet ({len(base)} episodes)'
+                base_text = str(b) if b is not None else f'not in {len(base)} episodes'
                 base_succ = str(base[:budget].count('success'))
                 if reached is None:
                     # not reached within the budget: a miss only if the budget was enough
