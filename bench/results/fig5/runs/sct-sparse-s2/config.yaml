@@ -32,6 +32,7 @@ sac:
   bc_steps: 1000
   demo_ent_coef: 0.1
   bc_weight: 2.5
+  demo_hold_steps: 250
   critic_warmup_steps: 2000
   torch_threads: 1
   overlap: false

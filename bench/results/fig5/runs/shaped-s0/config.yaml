@@ -4,7 +4,7 @@ train:
   stop_window: 20
   stop_success_rate: 0.9
   seed: 0
-  runs_dir: runs/bench/fig5
+  runs_dir: runs/shaped-nofilter
   run: shaped-s0
   checkpoint_every: 25
   save_replay_buffer: true
@@ -32,6 +32,7 @@ sac:
   bc_steps: 1000
   demo_ent_coef: 0.1
   bc_weight: 2.5
+  demo_hold_steps: 250
   critic_warmup_steps: 2000
   torch_threads: 1
   overlap: false
