@@ -282,15 +282,18 @@ def graph_nodes(opts: GraphOptions) -> list[NodeSpec]:
     if not opts.run_name:
         raise ValueError('the run has no name: pass the options through resolved() first')
     from sct_core.engine import default_template_for
-    from sct_core.rewards import uses_sct
     template = default_template_for(opts.condition)
     nodes = [NodeSpec('engine', 'sct_core', 'sct_engine', parameters={
         'template': template, 'condition': opts.condition, **engine_timing(opts)})]
     if opts.robot == 'sim':
-        # The baselines explore without the arm's clearance filter (sct_sim.pouring.sim_params_for).
+        # The condition's simulation: the baselines explore without the arm's clearance filter
+        # and go to the nearest reachable pose past the arm's reach.
+        from sct_sim.pouring import sim_params_for
+        sim = sim_params_for(opts.condition)
         nodes.append(NodeSpec('sim', 'sct_sim', 'sim', parameters={
             'mode': opts.sim_mode, 'seed': opts.seed, 'judge': opts.feedback == 'sim',
-            'clearance_filter': uses_sct(opts.condition)}))
+            'clearance_filter': sim.clearance is not None,
+            'beyond_reach': sim.controller.beyond_reach}))
     else:
         nodes.append(NodeSpec('bridge', 'sct_sim', 'sara_bridge', parameter_files=tuple(
             [opts.bridge_config] if opts.bridge_config else [])))

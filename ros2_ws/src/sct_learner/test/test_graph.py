@@ -112,6 +112,7 @@ def test_the_sim_guards_the_arm_in_the_sct_conditions_only(condition, guarded):
     opts = resolved(GraphOptions(condition=condition))
     sim = next(n for n in graph_nodes(opts) if n.label == 'sim')
     assert sim.parameters['clearance_filter'] is guarded
+    assert sim.parameters['beyond_reach'] == ('hold' if guarded else 'nearest')
 
 
 @pytest.mark.parametrize('robot,values,message', [

@@ -26,10 +26,12 @@ The IK works on q_ref, the commanded configuration, not on the measured one, as 
 interface of a real arm does; the measured state only bounds q_ref (step 3).  The clearance
 filter checks what is commanded: the last q_ref of each tick.
 
-A target is refused, and the previous one kept, when its wrist centre lies outside the
-shoulder-to-wrist distances the arm can realise (:func:`sct_sim.robot.reach_limits`); a target
-inside that shell but beyond the joint limits is approached as far as the limits allow.  NaN,
-infinite or non-orthonormal targets raise ValueError.
+A target whose wrist centre lies outside the shoulder-to-wrist distances the arm can realise
+(:func:`sct_sim.robot.reach_limits`) is refused, and the previous one kept, or, with
+``ControllerParams.beyond_reach`` 'nearest', moved along the line from the shoulder to the
+nearest pose inside that shell, its orientation kept; a target inside the shell but beyond the
+joint limits is approached as far as the limits allow.  NaN, infinite or non-orthonormal
+targets raise ValueError.
 """
 from __future__ import annotations
 
@@ -41,6 +43,10 @@ import pinocchio as pin
 
 from sct_sim import robot as robot_mod
 from sct_sim.safety_filter import ClearanceFilter, ClearanceReport
+
+
+BEYOND_REACH = ('hold', 'nearest')
+"""The values of ControllerParams.beyond_reach."""
 
 
 @dataclass
@@ -72,6 +78,11 @@ class ControllerParams:
     """Largest difference between the commanded and the measured joint position (rad)."""
     reach_margin: float = 0.01
     """Margin inside the arm's reach shell for accepting a target (m)."""
+    beyond_reach: str = 'hold'
+    """What a target outside the reach shell does: 'hold' refuses it (the arm keeps the
+    previous target); 'nearest' goes to the nearest pose inside the shell instead (the same
+    orientation, the wrist moved along the line from the shoulder), so that a motion pushing
+    past the edge of the workspace slides along it rather than stopping."""
 
     def __post_init__(self):
         if not self.control_rate > 0:
@@ -87,11 +98,15 @@ class ControllerParams:
         for name in ('max_linear_speed', 'max_angular_speed', 'max_servo_error'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'{name} must be > 0, got {getattr(self, name)}')
+        if self.beyond_reach not in BEYOND_REACH:
+            raise ValueError(f'beyond_reach must be one of {", ".join(BEYOND_REACH)}, '
+                             f'got {self.beyond_reach!r}')
 
 
 @dataclass
 class TargetCheck:
-    """Whether a target was accepted, and why not."""
+    """Whether a target was accepted, and why not; an accepted target moved into the arm's
+    reach says so in `reason` too."""
 
     accepted: bool
     reason: str = ''
@@ -232,6 +247,20 @@ class CartesianController:
                                       f'from it, at least {lo:.3f} m')
         return TargetCheck(True)
 
+    def nearest_reachable(self, target: pin.SE3) -> pin.SE3:
+        """The target with its wrist centre moved along the line from the shoulder into the
+        reach shell (unchanged when it is inside); the orientation is kept."""
+        link7 = target * self.tool_in_link7.inverse()
+        offset = link7.act(robot_mod.WRIST_IN_LINK7) - robot_mod.SHOULDER
+        distance = float(np.linalg.norm(offset))
+        lo, hi = self.reach
+        # A micrometre inside the shell, so that the moved target passes reachable().
+        inside = min(max(distance, lo + 1e-6), hi - 1e-6)
+        if inside == distance:
+            return target.copy()
+        direction = offset / distance if distance > 0 else np.array([0.0, 0.0, 1.0])
+        return pin.SE3(target.rotation, target.translation + (inside - distance) * direction)
+
     # ------------------------------------------------------------------ control
     def reset(self, q) -> None:
         """Hold the configuration q: reference, target and q_ref all at q."""
@@ -253,7 +282,10 @@ class CartesianController:
         validate_pose(target)
         check = self.reachable(target)
         if not check.accepted:
-            return check
+            if self.params.beyond_reach == 'hold':
+                return check
+            target = self.nearest_reachable(target)
+            check = TargetCheck(True, f'{check.reason}: moved to the nearest reachable pose')
         self.target = target.copy()
         p = self.params
         ref = self.reference

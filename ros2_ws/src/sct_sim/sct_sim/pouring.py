@@ -130,10 +130,16 @@ def sim_params_for(condition: str, **fields) -> SimParams:
     collision.  With the filter, a baseline policy that pressed the wrist towards the table
     was held there without a collision and without reward, step after step, until the step
     limit: a resting place the paper's baselines never had (bench/README.md, "Fig. 5").
-    ``clearance`` in `fields` decides for either kind.
+    The baselines' controller also takes a target beyond the arm's reach to the nearest
+    reachable pose (``ControllerParams.beyond_reach`` 'nearest') where the SCT conditions'
+    refuses it and holds the previous one: the baselines' 6-D twist, integrated step after
+    step, can push past the reach shell, and an RL-Shaped policy held there stood still, without
+    reward, until the step limit (bench/README.md, "Fig. 5").  ``clearance`` and
+    ``controller`` in `fields` decide for either kind.
     """
     if not uses_sct(condition):
         fields.setdefault('clearance', None)
+        fields.setdefault('controller', ControllerParams(beyond_reach='nearest'))
     return SimParams(**fields)
 
 
@@ -221,7 +227,7 @@ class PouringSim:
         self._tick_dt = 1.0 / self.params.control_rate
         self._step = 0
         self._ticks_in_step = 0
-        self._rejection = ''
+        self._target_check = TargetCheck(True)
         self._time = 0.0
         self._events = Events()
         self._detail = ''
@@ -296,7 +302,7 @@ class PouringSim:
         self.tracer.reset()
         self._step = 0
         self._ticks_in_step = 0
-        self._rejection = ''
+        self._target_check = TargetCheck(True)
         self._time = 0.0
         self._events = Events()
         self._detail = ''
@@ -388,8 +394,9 @@ class PouringSim:
         """Run one RL step (``ticks_per_step`` ticks) towards the target tool pose (world frame).
 
         None keeps the previous target.  Raises ValueError for a NaN/inf or non-rotation
-        target.  A target out of the arm's reach is refused: the arm keeps the previous target
-        and the observation says so.  After the episode ended the sim holds: no physics runs,
+        target.  A target out of the arm's reach is refused, the arm keeping the previous
+        target, or moved into it (``ControllerParams.beyond_reach``); the observation's detail
+        says which.  After the episode ended the sim holds: no physics runs,
         the step counter still advances and the final state is reported again.
         """
         self.begin_step(target)
@@ -408,7 +415,7 @@ class PouringSim:
             check = self.controller.set_target(target, duration=self.params.step_duration)
         self._step += 1
         self._ticks_in_step = 0
-        self._rejection = '' if check.accepted else check.reason
+        self._target_check = check
         self._clearance_step = ClearanceReport()
         return check
 
@@ -439,13 +446,13 @@ class PouringSim:
         details = [flags.detail] if flags.detail else []
         if timeout:
             details.append(f'step limit {p.max_steps} reached')
-        if self._rejection:
-            details.append(self._rejection)
+        if self._target_check.reason:
+            details.append(self._target_check.reason)
         if self._clearance_step.active:
             details.append(self._clearance_step.describe())
         self._detail = '; '.join(details)
         self._done = flags.terminal or timeout
-        self._last = self._observe(bool(self._rejection))
+        self._last = self._observe(not self._target_check.accepted)
         if self._done:
             self._last = dataclasses.replace(self._last, balls_report=tuple(self.tracer.report()))
         return self._last

@@ -23,8 +23,10 @@ automatic judge (parameter ``judge``), publishes one EpisodeOutcome (source "sim
 before the end publishes OUTCOME_ABORTED for the cut episode.  After the end it answers targets
 by holding: no physics runs until the next reset, so the judged outcome cannot change.
 
-Targets that cannot be used (NaN, a frame other than ``base_frame``, out of reach) are answered
-too (the arm holds its previous target) and the reason is in RobotState.event_detail.
+Targets that cannot be used (NaN, a frame other than ``base_frame``, out of reach with
+``beyond_reach`` 'hold') are answered too (the arm holds its previous target) and the reason is
+in RobotState.event_detail; with 'nearest' a target out of reach is moved into it, and the
+detail says so.
 """
 from __future__ import annotations
 
@@ -53,6 +55,7 @@ from sct_msgs.srv import ResetRobot
 
 from sct_sim.marker_msgs import ScenePublisher
 from sct_sim.markers import SceneMarkers
+from sct_sim.controller import ControllerParams
 from sct_sim.pouring import PouringSim, SimParams
 from sct_sim.safety_filter import iiwa14_geometry
 from sct_sim.scene import ARM_JOINTS
@@ -70,6 +73,9 @@ PARAMETERS = tuple(Param(*p) for p in (
     ('clearance_filter', True, "guard the arm and the thermos's mount with the clearance "
                                "filter (off for the baseline conditions: "
                                "sct_sim.pouring.sim_params_for)"),
+    ('beyond_reach', 'hold', "a target beyond the arm's reach: 'hold' refuses it and keeps the "
+                             "previous one, 'nearest' goes to the nearest reachable pose "
+                             "(bringup: nearest for the baseline conditions)"),
 ))
 
 
@@ -106,7 +112,8 @@ class SimNode(Node):
         seed = values['seed']
         self.base_frame = values['base_frame']
         self.judge = values['judge']
-        params = SimParams(max_steps=values['max_steps'], ticks_per_step=values['ticks_per_step'])
+        params = SimParams(max_steps=values['max_steps'], ticks_per_step=values['ticks_per_step'],
+                           controller=ControllerParams(beyond_reach=values['beyond_reach']))
         if not values['clearance_filter']:
             params = dataclasses.replace(params, clearance=None)
         rng = np.random.default_rng(seed if seed >= 0 else None)
@@ -236,9 +243,10 @@ class SimNode(Node):
             check = self.sim.begin_step(None)
         if reason:
             self.get_logger().warning(reason, throttle_duration_sec=2.0)
-        elif not check.accepted:
+        elif check.reason:
             # Outside the arm's reach shell: exploration at the edge of the workspace, not a
-            # fault.  The arm holds, and the state's event detail tells the engine why.
+            # fault.  The arm holds (or goes to the nearest reachable pose), and the state's
+            # event detail tells the engine which.
             self.get_logger().info(check.reason, throttle_duration_sec=2.0)
         if self.mode == 'lockstep':
             obs = self.sim.advance(self.sim.params.ticks_per_step)

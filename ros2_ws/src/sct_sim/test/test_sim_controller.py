@@ -101,6 +101,32 @@ def test_unreachable_targets_are_refused_and_the_arm_holds():
     assert np.all(np.isfinite(arm.q))
 
 
+def wrist_distance(ctl, tool_pose):
+    return robot.wrist_distance(tool_pose * ctl.tool_in_link7.inverse())
+
+
+@pytest.mark.parametrize('far,edge', [((1.3, 0.3, 0.3), 1), ((0.05, 0.0, 0.45), 0)])
+def test_with_nearest_a_target_past_the_reach_goes_to_the_nearest_pose_inside_it(far, edge):
+    arm = Arm(params=ControllerParams(beyond_reach='nearest'))
+    arm.run(20)
+    ctl = arm.ctl
+    target = pin.SE3(arm.tool().rotation, np.array(far))
+    assert not ctl.reachable(target).accepted
+    check = ctl.set_target(target)
+    assert check.accepted and check.reason.endswith('moved to the nearest reachable pose')
+    moved = ctl.target
+    # At the edge of the shell the target crossed (the outer one, or the inner one around the
+    # shoulder), the orientation kept, the wrist moved along the line from the shoulder.
+    assert np.isclose(wrist_distance(ctl, moved), ctl.reach[edge], atol=1e-5)
+    assert np.allclose(moved.rotation, target.rotation)
+    wrist = lambda pose: (pose * ctl.tool_in_link7.inverse()).act(robot.WRIST_IN_LINK7)
+    along = np.cross(wrist(target) - robot.SHOULDER, wrist(moved) - robot.SHOULDER)
+    assert np.linalg.norm(along) < 1e-9
+    start = pose_error(arm.tool(), moved)[0]
+    arm.run(300)
+    assert pose_error(arm.tool(), moved)[0] < 0.2 * start
+
+
 def test_targets_beyond_the_joint_limits_are_approached_without_leaving_them():
     """A wrist 0.8 m from the shoulder at 150 degrees from the vertical (inside the reach shell)
     needs joint 2 at 150 degrees, past its 120 degree limit.  With a perfect servo (the measured
@@ -133,6 +159,11 @@ def test_fast_long_moves_keep_to_the_joint_velocity_limits():
         assert arm.ctl.set_target(target).accepted
         arm.run(150)
     assert 0.5 < arm.max_speed_ratio <= 1.0   # fast enough to matter, never beyond the limit
+
+
+def test_an_unknown_beyond_reach_is_refused_naming_it():
+    with pytest.raises(ValueError, match="beyond_reach must be one of hold, nearest, got 'slide'"):
+        ControllerParams(beyond_reach='slide')
 
 
 def test_bad_targets_raise_value_error():

@@ -7,6 +7,7 @@ import pinocchio as pin
 import pytest
 from stable_baselines3.common.env_checker import check_env
 
+from sct_sim.controller import ControllerParams
 from sct_sim.env import SctGymEnv
 from sct_sim.scripted import SctPourScript
 from sct_sim.pouring import SimParams
@@ -158,3 +159,29 @@ def test_the_baselines_explore_without_the_arm_guard_so_the_wrist_collides_inste
     info = press_the_wrist_down(SctGymEnv.in_process('shaped', sim_params=SimParams(max_steps=40)))
     assert info['outcome'] == 'timeout' and info['clearance_action'] == 'held'
     assert SctGymEnv.in_process('sct-sparse').backend.sim.clearance is not None
+
+
+def push_out_of_reach(env, steps=40, seed=3):
+    """Up and away from the robot, past the arm's reach after about 15 steps; returns the tool
+    positions after each step and the last step's info."""
+    env.reset(seed=seed)
+    a = np.array([0.0, 1.0, 0.6, 0.0, 0.0, 0.0], dtype=np.float32)
+    positions = []
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(a)
+        positions.append(env.backend.sim.observation().tool_pose.translation.copy())
+        assert not (terminated or truncated)
+    return np.array(positions), info
+
+
+def test_the_baselines_twist_slides_along_the_edge_of_the_reach_instead_of_stopping():
+    # The baselines' controller goes to the nearest reachable pose: the push goes on along
+    # the edge of the workspace, the tool rising and swinging round the shoulder.
+    positions, info = push_out_of_reach(SctGymEnv.in_process('shaped'))
+    assert not info['target_rejected'] and 'moved to the nearest reachable pose' in info['detail']
+    assert np.linalg.norm(positions[-1] - positions[19]) > 0.1
+    # Refusing such targets, as the SCT conditions' controller does, the arm stands still.
+    positions, info = push_out_of_reach(SctGymEnv.in_process(
+        'shaped', sim_params={'controller': ControllerParams()}))
+    assert info['target_rejected'] and info['detail'].startswith('target out of reach')
+    assert np.linalg.norm(positions[-1] - positions[19]) < 1e-3
