@@ -128,6 +128,13 @@ class ScriptedPerson:
     a full input towards the mug earns 20 x 2.5 cm x v and costs v^2 per step, most at
     v = 0.25.  At full input each step costs twice what it earns, and a learner shown such
     pours unlearns them (test_demos: the stand-in's pours are worth more than standing still).
+
+    ``unsteadiness``: the spread (standard deviation, in units of a full input) of a person's
+    hand on the device, added to every input of every command (then clipped to [-1, 1]) from a
+    generator seeded by ``reset(seed)``; 0 (the default): the script's exact commands.  A
+    person does not drive the same line twice; the exact script does, and its five episodes
+    show the learner one narrow tube of states with no way back into it from beside it
+    (bench/README.md, "Learning from demonstrations").
     """
 
     pour_offset: float = 0.025
@@ -137,6 +144,8 @@ class ScriptedPerson:
     """Tilt input while pouring (1 = the template's full tilt rate)."""
     speed: float = 0.25
     """Largest input per axis while moving the thermos."""
+    unsteadiness: float = 0.0
+    """Standard deviation of the noise on each input (see the class doc)."""
 
     @classmethod
     def for_template(cls, template) -> 'ScriptedPerson':
@@ -149,11 +158,21 @@ class ScriptedPerson:
 
     def __post_init__(self):
         from sct_sim.scripted import SctPourScript
+        if not self.unsteadiness >= 0:
+            raise ValueError(f'unsteadiness must be 0 or more, got {self.unsteadiness}')
         self._script = SctPourScript((0.0, self.pour_offset, self.pour_height), self.tilt, 0.0,
                                      self.step_translation, self.speed)
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        """Start an episode: the unsteadiness's generator from `seed`."""
+        self._rng = np.random.default_rng(seed)
 
     def command(self, observation, state: str) -> np.ndarray:
-        return np.asarray(self._script(observation, state), dtype=float)
+        a = np.asarray(self._script(observation, state), dtype=float)
+        if self.unsteadiness:
+            a = np.clip(a + self._rng.normal(0.0, self.unsteadiness, a.shape), -1.0, 1.0)
+        return a
 
 
 def scripted_demos(backend, seeds: Iterable[int], person: Optional[ScriptedPerson] = None,
@@ -165,6 +184,7 @@ def scripted_demos(backend, seeds: Iterable[int], person: Optional[ScriptedPerso
     demos = []
     for i, seed in enumerate(seeds):
         t = backend.reset(-1 - i, int(seed))
+        person.reset(int(seed))
         scene = backend.measured()[1]
         poses = [backend.measured()[0]]
         actions = []
@@ -197,14 +217,22 @@ def prefill(buffer, transitions: list[tuple], person: bool = True) -> int:
 #: + i, apart from the run's own episode seeds (s * 100003 + episode).
 DEMO_SEED_BASE = 90_000
 
+#: The stand-in's unsteadiness in the demonstration sets of ``experiment --demos``
+#: (ScriptedPerson.unsteadiness; ``--demo-unsteadiness`` changes it).
+DEMO_UNSTEADINESS = 0.1
 
-def scripted_demo_set(backend, run_seed: int, episodes: int) -> tuple[list, list]:
+
+def scripted_demo_set(backend, run_seed: int, episodes: int,
+                      unsteadiness: float = DEMO_UNSTEADINESS) -> tuple[list, list]:
     """(transitions, sources) of `episodes` scripted demonstrations for a run of `run_seed`,
-    driven through `backend` (an InProcessBackend of the run's condition and variant) and
-    rewarded by its engine."""
+    driven through `backend` (an InProcessBackend of the run's condition and variant) by the
+    stand-in with that `unsteadiness`, and rewarded by its engine."""
     if episodes < 1:
         raise ValueError(f'demonstration episodes must be at least 1, got {episodes}')
     seeds = [run_seed * 100003 + DEMO_SEED_BASE + i for i in range(episodes)]
-    demos = scripted_demos(backend, seeds)
+    person = dataclasses.replace(ScriptedPerson.for_template(backend.engine.template),
+                                 unsteadiness=unsteadiness)
+    demos = scripted_demos(backend, seeds, person)
     return all_transitions(demos, backend.engine), [
-        {'source': d.source, 'outcome': d.outcome, 'length': d.length} for d in demos]
+        {'source': d.source, 'outcome': d.outcome, 'length': d.length,
+         'unsteadiness': unsteadiness} for d in demos]

@@ -87,6 +87,10 @@ def parse_args(argv):
                         'stand-in for a person (the sim\'s scripted pour as 3-D SCT commands) '
                         'through the same template before learning starts (SCT conditions, '
                         'in process)')
+    p.add_argument('--demo-unsteadiness', type=float, default=None, metavar='SD',
+                   help='spread of the stand-in\'s inputs in those episodes (standard '
+                        'deviation, in full inputs; default sct_learner.demos.'
+                        'DEMO_UNSTEADINESS, 0: the exact script)')
     p.add_argument('--resume', action='store_true',
                    help='accepted for compatibility: unfinished runs in --out always resume')
     p.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
@@ -117,7 +121,14 @@ def parse_args(argv):
     if args.demos < 0:
         p.error(f'--demos must be 0 or more, got {args.demos}')
     if args.demos:
+        from sct_learner.demos import DEMO_UNSTEADINESS
         args.variant['demos'] = args.demos
+        unsteady = DEMO_UNSTEADINESS if args.demo_unsteadiness is None else args.demo_unsteadiness
+        if not unsteady >= 0:
+            p.error(f'--demo-unsteadiness must be 0 or more, got {args.demo_unsteadiness}')
+        args.variant['demo_unsteadiness'] = unsteady
+    elif args.demo_unsteadiness is not None:
+        p.error('--demo-unsteadiness needs --demos')
     if args.variant and args.backend != 'inprocess':
         p.error('--template, --demos and the --*-param options need --backend inprocess')
     args.conditions = [c.strip() for c in args.conditions.split(',') if c.strip()]
@@ -151,8 +162,9 @@ def run_inprocess(cfg: TrainConfig, sac: SacConfig, resume: bool, variant=None):
     demos = None
     if (variant or {}).get('demos'):
         from sct_learner.demos import scripted_demo_set
+        # Sets made before the unsteadiness existed were driven by the exact script.
         demos = scripted_demo_set(variant_backend(cfg.condition, variant), cfg.seed,
-                                  int(variant['demos']))
+                                  int(variant['demos']), variant.get('demo_unsteadiness', 0.0))
 
     def make_env(first):
         return SctGymEnv(variant_backend(cfg.condition, variant), first_episode=first)

@@ -190,3 +190,24 @@ def test_the_stand_ins_pours_are_worth_more_than_standing_still(shaped_demos):
     assert [d.outcome for d in demos] == ['success', 'success']
     assert min(returns) > 0.0, returns
     assert max(abs(a).max() for d in demos for a in d.actions) <= 0.5
+
+
+def test_an_unsteady_stand_in_varies_its_commands_and_repeats_them_for_a_scene():
+    import dataclasses
+    from sct_learner.demos import scripted_demo_set
+    backend = InProcessBackend('sct-shaped')
+    exact = ScriptedPerson.for_template(backend.engine.template)
+    unsteady = dataclasses.replace(exact, unsteadiness=0.1)
+    first, again = (scripted_demos(backend, [11], unsteady)[0] for _ in range(2))
+    steady = scripted_demos(backend, [11], exact)[0]
+    assert np.array_equal(np.stack(first.actions), np.stack(again.actions))
+    # Each command is the script's plus the hand's spread: the first, from the same reset,
+    # differs from the exact script's by about 0.1 per input.
+    diff = first.actions[0] - steady.actions[0]
+    assert 0 < np.abs(diff).max() < 0.5
+    assert first.outcome == steady.outcome == 'success'
+    # The experiment's demonstration sets say how they were driven.
+    _, sources = scripted_demo_set(backend, 0, 1)
+    assert sources[0]['unsteadiness'] == 0.1
+    with pytest.raises(ValueError, match='unsteadiness must be 0 or more, got -0.1'):
+        ScriptedPerson(unsteadiness=-0.1)

@@ -136,3 +136,18 @@ def test_experiment_sac_settings_are_part_of_the_variant(capsys, tmp_path):
         with pytest.raises(SystemExit):
             parse_args(['--sac-param', bad])
         assert named in capsys.readouterr().err
+
+
+def test_experiment_demonstrations_record_the_stand_ins_unsteadiness(capsys):
+    from sct_learner.demos import DEMO_UNSTEADINESS
+    from sct_learner.experiment import parse_args
+    sct = ['--conditions', 'sct-shaped,sct-sparse', '--demos', '5']
+    assert parse_args(sct).variant == {'demos': 5, 'demo_unsteadiness': DEMO_UNSTEADINESS}
+    assert parse_args(sct + ['--demo-unsteadiness', '0']).variant == {
+        'demos': 5, 'demo_unsteadiness': 0.0}
+    for argv, named in ((['--demo-unsteadiness', '0.1'], '--demo-unsteadiness needs --demos'),
+                        (sct + ['--demo-unsteadiness', 'nan'],
+                         '--demo-unsteadiness must be 0 or more, got nan')):
+        with pytest.raises(SystemExit):
+            parse_args(argv)
+        assert named in capsys.readouterr().err
