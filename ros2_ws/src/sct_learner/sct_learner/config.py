@@ -69,7 +69,7 @@ class SacConfig:
     random warm-up that fills an empty buffer; held that long, the behaviour-cloned policy
     repeats its misses for some eight episodes (RL-SCT-Shaped with 5 demonstrations, seeds
     0-4: 52.6 episodes to 0.9 on average held 1000 steps, bench/results/demos-hold1000; 38.4
-    held 250, bench/results/demos)."""
+    held 250, bench/results/demos-exact; both with the exact script as the stand-in)."""
     critic_warmup_steps: int = 2000
     """SAC updates on the demonstrations with the policy held, after the behaviour cloning and
     before the first step (the critics learn the demonstrated policy's value); 0: none."""
