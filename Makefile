@@ -120,12 +120,17 @@ bench-fig5: setup
 	python bench/collect_results.py runs/bench/fig5 bench/results/fig5 --command "$(FIG5_CMD)"
 
 DEMOS_CMD := python -m sct_learner.experiment --conditions sct-shaped,sct-sparse \
-	--seeds 0,1,2,3,4 --episodes 150 --stop --demos 5 --jobs 2 --random-episodes 5 \
-	--out runs/demos
+	--seeds 0,1,2,3,4 --seeds-for sct-shaped=0,1,2,3,4,5,6,7,8,9 --episodes 150 --stop \
+	--demos 5 --jobs 2 --random-episodes 5 --out runs/demos
 bench-demos: setup
 	$(ENV); export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 1 ))}
+	python bench/collect_results.py runs/demos bench/results/demos --restore
 	$(DEMOS_CMD)
 	python bench/collect_results.py runs/demos bench/results/demos --command "$(DEMOS_CMD)"
+	python bench/compare_demos.py bench/results/demos/results.json \
+		--without sct-shaped=bench/results/safe-exploration/results.json \
+		--without sct-sparse=bench/results/fig5/results.json \
+		--out bench/results/demos/comparison.md
 
 # The envelope of safe pours: scripted pours through the pouring SCT (a few minutes).
 bench-envelope: setup
