@@ -16,6 +16,12 @@ FEEDBACK = ('sim', 'operator')
 TELEOP = ('off', 'interventions', 'demos')
 
 
+#: The scripted stand-in's unsteadiness (sct_learner.demos.ScriptedPerson) in the
+#: demonstration sets of ``experiment --demos`` (``--demo-unsteadiness`` changes it) and in
+#: the scripted_person node (its ``unsteadiness`` parameter).
+DEMO_UNSTEADINESS = 0.1
+
+
 @dataclasses.dataclass
 class SacConfig:
     """Soft Actor-Critic settings; defaults are those of the paper (Section VI-A)."""

@@ -27,6 +27,8 @@ import pinocchio as pin
 
 from sct_sim.env import OBS_HIGH, OBS_LOW
 
+from sct_learner.config import DEMO_UNSTEADINESS
+
 #: Outcomes an episode can end with and still be a demonstration (an aborted episode, one the
 #: robot stopped answering, has no last step to learn from).
 DEMO_OUTCOMES = ('success', 'spill', 'collision', 'timeout', 'failure')
@@ -216,11 +218,6 @@ def prefill(buffer, transitions: list[tuple], person: bool = True) -> int:
 #: Scene seeds of the scripted demonstrations of a run of seed s: s * 100003 + DEMO_SEED_BASE
 #: + i, apart from the run's own episode seeds (s * 100003 + episode).
 DEMO_SEED_BASE = 90_000
-
-#: The stand-in's unsteadiness in the demonstration sets of ``experiment --demos``
-#: (ScriptedPerson.unsteadiness; ``--demo-unsteadiness`` changes it).
-DEMO_UNSTEADINESS = 0.1
-
 
 def scripted_demo_set(backend, run_seed: int, episodes: int,
                       unsteadiness: float = DEMO_UNSTEADINESS) -> tuple[list, list]:

@@ -89,7 +89,7 @@ def parse_args(argv):
                         'in process)')
     p.add_argument('--demo-unsteadiness', type=float, default=None, metavar='SD',
                    help='spread of the stand-in\'s inputs in those episodes (standard '
-                        'deviation, in full inputs; default sct_learner.demos.'
+                        'deviation, in full inputs; default sct_learner.config.'
                         'DEMO_UNSTEADINESS, 0: the exact script)')
     p.add_argument('--resume', action='store_true',
                    help='accepted for compatibility: unfinished runs in --out always resume')
@@ -121,7 +121,7 @@ def parse_args(argv):
     if args.demos < 0:
         p.error(f'--demos must be 0 or more, got {args.demos}')
     if args.demos:
-        from sct_learner.demos import DEMO_UNSTEADINESS
+        from sct_learner.config import DEMO_UNSTEADINESS
         args.variant['demos'] = args.demos
         unsteady = DEMO_UNSTEADINESS if args.demo_unsteadiness is None else args.demo_unsteadiness
         if not unsteady >= 0:

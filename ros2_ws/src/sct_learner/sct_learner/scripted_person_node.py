@@ -5,11 +5,14 @@ It watches /sct/status and answers each step with the scripted pour's next 3-D S
 published as sensor_msgs/Joy through the inverse of teleop's axis mapping, so `teleop
 input:=joy` turns it back into the command.  ``takeover_steps`` makes it press the takeover
 button at those steps of every episode (take over at the first, hand back at the second, ...),
-as a person intervening would.  Between statuses it repeats its last message at ``rate`` Hz,
+as a person intervening would.  ``unsteadiness`` is the spread of its inputs (ScriptedPerson;
+by default that of the demonstration sets of ``experiment --demos``), seeded by the episode id
+at the first status of each episode.  Between statuses it repeats its last message at ``rate`` Hz,
 as joystick drivers do, so teleop's joy_timeout never reads it as released.
 """
 from __future__ import annotations
 
+import dataclasses
 import sys
 
 import numpy as np
@@ -20,6 +23,7 @@ from sensor_msgs.msg import Joy
 from sct_core.param_spec import Param, ParamError
 from sct_core.ros_params import declare_strict
 
+from sct_learner.config import DEMO_UNSTEADINESS
 from sct_learner.teleop import JoyMapping
 from sct_learner.teleop_node import QOS
 
@@ -33,6 +37,8 @@ PARAMETERS = (
                                  'first takes over, the next hands back, ...); [] never',
           kind='int_list'),
     Param('rate', 20.0, 'Hz at which the last Joy message is repeated between statuses'),
+    Param('unsteadiness', DEMO_UNSTEADINESS, "standard deviation of the noise on each input "
+                                             "(a person's hand; 0: the exact script)"),
 )
 
 
@@ -44,7 +50,9 @@ class ScriptedPersonNode(Node):
         from sct_learner.demos import ScriptedPerson
         try:
             self.mapping = JoyMapping(v['joy_axes'], v['joy_scale'], 0.0, v['takeover_button'])
-            self.person = ScriptedPerson.for_template(load_template(v['template']))
+            self.person = dataclasses.replace(
+                ScriptedPerson.for_template(load_template(v['template'])),
+                unsteadiness=v['unsteadiness'])
             if not v['rate'] > 0:
                 raise ValueError(f'rate must be positive, got {v["rate"]}')
         except ValueError as exc:
@@ -56,12 +64,16 @@ class ScriptedPersonNode(Node):
         self.create_subscription(SctStatus, '/sct/status', self._on_status, QOS)
         self.create_timer(1.0 / v['rate'], lambda: self._send(False))
         self.presses = 0
+        self.episode = None
 
     def _on_status(self, msg: SctStatus):
         if msg.terminated or msg.truncated:
             self.axes = [0.0] * len(self.axes)
             self._send(False)
             return
+        if msg.episode != self.episode:
+            self.episode = msg.episode
+            self.person.reset(msg.episode)
         command = self.person.command(np.asarray(msg.observation), msg.state)
         self.axes = self.mapping.axes_for(command, len(self.axes))
         press = msg.step + 1 in self.takeover_steps and self.mapping.takeover_button >= 0

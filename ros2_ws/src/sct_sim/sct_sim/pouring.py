@@ -132,8 +132,8 @@ def sim_params_for(condition: str, **fields) -> SimParams:
     limit: a resting place the paper's baselines never had (bench/README.md, "Fig. 5").
     The baselines' controller also takes a target beyond the arm's reach to the nearest
     reachable pose (``ControllerParams.beyond_reach`` 'nearest') where the SCT conditions'
-    refuses it and holds the previous one: the baselines' 6-D twist, integrated step after
-    step, can push past the reach shell, and an RL-Shaped policy held there stood still, without
+    refuses it and holds the previous one: nothing in the baselines' 6-D twist keeps a target
+    inside the reach shell, and an RL-Shaped policy pushing past it stood still, without
     reward, until the step limit (bench/README.md, "Fig. 5").  ``clearance`` and
     ``controller`` in `fields` decide for either kind.
     """
