@@ -426,6 +426,8 @@ def test_bridge_publishes_the_scene_markers_of_the_measured_robot(graph):
     sphere = next(m for m in last.markers if m.ns == 'target' and m.type == Marker.SPHERE)
     p = sphere.pose.position
     assert (p.x, p.y, p.z) == pytest.approx(tuple(goal.translation), abs=1e-9)
-    # About 10 Hz (MARKER_PERIOD), on the bridge's steady clock.
+    # About 10 Hz (MARKER_PERIOD), on the bridge's steady clock: the mean interval, since a
+    # timer held up (a loaded machine, the node starting) fires the periods it missed at once,
+    # and the deliveries then come a few milliseconds apart.
     times = [t for t, _ in arrays]
-    assert 0.05 < float(np.median(np.diff(times))) < 0.2
+    assert 0.05 < (times[-1] - times[0]) / (len(times) - 1) < 0.2
