@@ -135,9 +135,11 @@ def parse_args(argv):
     bad = [c for c in args.conditions if c not in CONDITIONS]
     if bad:
         p.error(f'unknown condition(s) {", ".join(bad)}; choose from {", ".join(CONDITIONS)}')
-    if args.demos and not all(c.startswith('sct-') for c in args.conditions):
+    from sct_core.rewards import uses_sct
+    without_sct = [c for c in args.conditions if not uses_sct(c)]
+    if args.demos and without_sct:
         p.error(f'--demos drives the pouring template: conditions '
-                f'{", ".join(c for c in args.conditions if not c.startswith("sct-"))} have none')
+                f'{", ".join(without_sct)} have none')
     def seed_list(text, option):
         try:
             return [int(s) for s in text.split(',') if s.strip()]
