@@ -26,15 +26,16 @@ import time
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
-def train_steps(env, steps, learning_starts, seed, overlap=False):
+def train_steps(env, steps, learning_starts, seed, mode='sequential'):
     import dataclasses
     import torch
     from stable_baselines3 import SAC
     from sct_learner.config import SacConfig
-    from sct_learner.overlapped import OverlappedSAC
+    from sct_learner.training import overlapped_class
     sac = dataclasses.replace(SacConfig(), learning_starts=learning_starts, buffer_size=100_000)
     torch.set_num_threads(sac.torch_threads)
-    algorithm = OverlappedSAC if overlap else SAC
+    algorithm = SAC if mode == 'sequential' else overlapped_class(
+        dataclasses.replace(sac, overlap=True, learner=mode))
     model = algorithm('MlpPolicy', env, seed=seed, verbose=0, **sac.sb3_kwargs('sct-shaped'))
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
@@ -107,20 +108,27 @@ def main():
     p.add_argument('--logs', default='runs/bench-graph/logs', help="folder of the nodes' logs")
     p.add_argument('--profile', default='', metavar='DIR',
                    help='record every process of the sequential graph run with py-spy into DIR')
+    p.add_argument('--modes', default=','.join(MODES),
+                   help='comma-separated learner modes to measure, of ' + ', '.join(MODES) +
+                        ' (sequential SB3; the overlapped split with its learner in a thread '
+                        'or a process)')
     p.add_argument('--no-overlap', action='store_true',
-                   help='measure only the sequential mode')
+                   help='measure only the sequential mode (= --modes sequential)')
     args = p.parse_args()
     if args.steps <= args.learning_starts:
         p.error(f'--steps ({args.steps}) must exceed --learning-starts ({args.learning_starts})')
-    overlap_modes = (False,) if args.no_overlap else (False, True)
+    modes = ['sequential'] if args.no_overlap else args.modes.split(',')
+    if 'sequential' not in modes or set(modes) - set(MODES):
+        p.error(f'--modes must include sequential and name only {", ".join(MODES)}, got '
+                f'{args.modes!r}')
 
     from sct_sim.env import InProcessBackend, SctGymEnv
     inproc = {}
-    for overlap in overlap_modes:
-        inproc[overlap] = train_steps(
+    for mode in modes:
+        inproc[mode] = train_steps(
             SctGymEnv(InProcessBackend('sct-shaped'), scene_seed=lambda e: e),
-            args.steps, args.learning_starts, args.seed, overlap)
-        print(f'in-process, {MODE[overlap]}: {inproc[overlap]:.1f} steps/s', flush=True)
+            args.steps, args.learning_starts, args.seed, mode)
+        print(f'in-process, {MODES[mode]}: {inproc[mode]:.1f} steps/s', flush=True)
 
     import rclpy
     from sct_learner.bringup import Console, Graph, wait_ready
@@ -138,34 +146,32 @@ def main():
         wait_ready(graph, *ready_conditions(opts), 60)
         rclpy.init()
         first_episode = 1
-        for overlap in overlap_modes:
-            node = rclpy.create_node(f'bench_graph_learner_{MODE[overlap]}')
+        for mode in modes:
+            node = rclpy.create_node(f'bench_graph_learner_{mode}')
             env = SctGymEnv(GraphBackend(node, 3), first_episode=first_episode,
                             scene_seed=lambda e: e - first_episode + 1)
             profile = None
-            if args.profile and not overlap:
+            if args.profile and mode == 'sequential':
                 pids = {'learner': os.getpid(), **{c.label: c.proc.pid for c in children}}
                 profile = Profiler(pathlib.Path(args.profile), pids)
-            over_graph[overlap] = train_steps(env, args.steps, args.learning_starts, args.seed,
-                                              overlap)
+            over_graph[mode] = train_steps(env, args.steps, args.learning_starts, args.seed,
+                                           mode)
             if profile is not None:
                 summary = profile.stop(args.steps)
             first_episode = env.next_episode
             env.close()
             node.destroy_node()
             under = ' (under the profiler)' if profile else ''
-            print(f'graph, {MODE[overlap]}: {over_graph[overlap]:.1f} steps/s{under}',
-                  flush=True)
+            print(f'graph, {MODES[mode]}: {over_graph[mode]:.1f} steps/s{under}', flush=True)
         rclpy.try_shutdown()
     finally:
         graph.stop()
-    print(f'sequential graph / in-process: {over_graph[False] / inproc[False]:.3f} '
+    base = inproc['sequential']
+    print(f'sequential graph / in-process: {over_graph["sequential"] / base:.3f} '
           f'(goal >= 0.9)')
-    if True in over_graph:
-        print(f'overlapped graph / sequential in-process: '
-              f'{over_graph[True] / inproc[False]:.3f} (goal >= 1.2)')
-        print(f'overlapped in-process / sequential in-process: '
-              f'{inproc[True] / inproc[False]:.3f}')
+    for mode in (m for m in modes if m != 'sequential'):
+        print(f'{MODES[mode]}, graph / sequential in-process: {over_graph[mode] / base:.3f} '
+              f'(goal >= 1.2); in process / sequential in-process: {inproc[mode] / base:.3f}')
     print(f'node logs: {logs}/<node>.log')
     if summary is not None:
         print(summary)
@@ -173,7 +179,8 @@ def main():
     return 0
 
 
-MODE = {False: 'sequential', True: 'overlapped'}
+MODES = {'sequential': 'sequential', 'thread': 'overlapped (learner thread)',
+         'process': 'overlapped (learner process)'}
 
 
 if __name__ == '__main__':

@@ -1,5 +1,5 @@
-"""Replay buffers of the learner (ROS-free): who chose each stored action, and a lock for the
-overlapped actor / learner split.
+"""Replay buffers of the learner (ROS-free): who chose each stored action, a lock for the
+overlapped actor / learner split in a thread, and the slots written for the split in a process.
 
 ``sct_learner.training.MarkedReplayBuffer`` is the same class (checkpoints written before the
 class moved here name it there).
@@ -92,13 +92,68 @@ class LockedReplayBuffer(MarkedReplayBuffer):
     def adopt(cls, buf: ReplayBuffer) -> 'LockedReplayBuffer':
         """Turn a ReplayBuffer or MarkedReplayBuffer (of a sequential run or checkpoint) into a
         LockedReplayBuffer in place; a plain one gets no person's transitions."""
-        if type(buf) not in (ReplayBuffer, MarkedReplayBuffer):
-            raise ValueError(f'overlap needs a ReplayBuffer or MarkedReplayBuffer, got '
-                             f'{type(buf).__name__}')
-        if not hasattr(buf, 'person'):
-            buf.person = np.zeros(buf.buffer_size, dtype=bool)
-            buf.person_fraction = 0.0
-            buf._person_index = (None, None)
-        buf.__class__ = cls
+        _adopt(cls, buf)
         buf.lock = threading.Lock()
         return buf
+
+
+class TrackedReplayBuffer(MarkedReplayBuffer):
+    """A MarkedReplayBuffer that remembers which slots were written since they were last
+    taken (``take_written``): the learner process keeps a copy of the buffer in step with
+    the actor's by receiving only those (sct_learner.overlapped.ProcessOverlappedSAC)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.written = set()
+
+    def add(self, *args, **kwargs):
+        self.written.add(self.pos)
+        super().add(*args, **kwargs)
+
+    def take_written(self) -> np.ndarray:
+        """The slots written since the last call, in increasing order; forgets them."""
+        slots, self.written = np.fromiter(sorted(self.written), dtype=np.int64), set()
+        return slots
+
+    @classmethod
+    def adopt(cls, buf: ReplayBuffer) -> 'TrackedReplayBuffer':
+        """Turn a ReplayBuffer or MarkedReplayBuffer into a TrackedReplayBuffer in place,
+        with nothing written yet."""
+        _adopt(cls, buf)
+        buf.written = set()
+        return buf
+
+
+def _adopt(cls, buf: ReplayBuffer):
+    if type(buf) is not ReplayBuffer and not isinstance(buf, MarkedReplayBuffer):
+        raise ValueError(f'overlap needs a ReplayBuffer or MarkedReplayBuffer, got '
+                         f'{type(buf).__name__}')
+    if not hasattr(buf, 'person'):
+        buf.person = np.zeros(buf.buffer_size, dtype=bool)
+        buf.person_fraction = 0.0
+        buf._person_index = (None, None)
+    buf.__class__ = cls
+
+
+#: The arrays of a replay buffer that hold its transitions (those a buffer lacks, such as
+#: next_observations with optimize_memory_usage, are left out).
+TRANSITION_ARRAYS = ('observations', 'next_observations', 'actions', 'rewards', 'dones',
+                     'timeouts', 'person')
+
+
+def buffer_slots(buf: ReplayBuffer, slots) -> dict:
+    """The transitions in ``slots`` of a buffer and where it stands, for ``apply_slots``."""
+    return {'slots': np.asarray(slots), 'pos': buf.pos, 'full': buf.full,
+            **{name: getattr(buf, name)[slots].copy() for name in TRANSITION_ARRAYS
+               if getattr(buf, name, None) is not None}}
+
+
+def apply_slots(buf: ReplayBuffer, update: dict):
+    """Write what ``buffer_slots`` took into another buffer of the same size and spaces."""
+    slots = update['slots']
+    for name in TRANSITION_ARRAYS:
+        if name in update and getattr(buf, name, None) is not None:
+            getattr(buf, name)[slots] = update[name]
+    buf.pos, buf.full = update['pos'], update['full']
+    if hasattr(buf, '_person_index'):
+        buf._person_index = (None, None)    # slots may have changed under the same (pos, full)

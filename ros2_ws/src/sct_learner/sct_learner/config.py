@@ -95,6 +95,11 @@ class SacConfig:
     the next train_freq steps; the actor gets the learner's weights after every round, one
     round (train_freq steps, gradient_steps updates) behind sequential SAC.  Off: SB3's
     sequential schedule, bit-identical between the in-process backend and the graph."""
+    learner: str = 'thread'
+    """Where the overlapped split runs its gradient steps: 'thread' (a learner thread of the
+    training process) or 'process' (a learner process of its own, on another core, with a
+    copy of the replay buffer kept in step; deterministic on one machine; no demonstrations).
+    No effect without overlap."""
 
     def hidden(self, condition: str) -> int:
         """Width of the hidden layers for a condition (SCT conditions use the smaller net)."""

@@ -77,7 +77,8 @@ def parse_args(argv):
     p.add_argument('--learning-starts', type=int, default=None, help='SAC learning_starts')
     p.add_argument('--overlap', action='store_true',
                    help='train with the overlapped actor / learner split (SacConfig.overlap): '
-                        'gradient steps in a learner thread, weights one round late')
+                        'gradient steps in a learner thread (or process: --sac-param '
+                        'learner=process), weights one round late')
     p.add_argument('--random-episodes', type=int, default=0, metavar='N',
                    help='also run N episodes per seed of a uniformly random policy through the '
                         'same task (no learning), the reference every learning result is '
@@ -191,7 +192,7 @@ def run_graph(cfg: TrainConfig, sac: SacConfig, resume: bool, variant=None):
         # bringup takes SAC settings from a learner file (its own --ros-args are not passed on).
         learner_file = pathlib.Path(cfg.runs_dir) / f'{cfg.run}.learner.yaml'
         learner_file.parent.mkdir(parents=True, exist_ok=True)
-        learner_file.write_text('sac:\n  overlap: true\n')
+        learner_file.write_text(f'sac:\n  overlap: true\n  learner: {sac.learner}\n')
         argv += ['--config', str(learner_file)]
     argv += ['--', '--episodes', str(cfg.episodes), '--no-progress',
              '--stop-success-rate', str(cfg.stop_success_rate),

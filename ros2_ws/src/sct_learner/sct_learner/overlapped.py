@@ -21,16 +21,32 @@ transitions of the round being collected.
 Unlike the sequential mode this is not deterministic: which of the newest transitions a
 gradient step samples, and the order in which the two threads draw from torch's random
 generator, depend on timing.
+
+``ProcessOverlappedSAC`` keeps the schedule and the lag but runs the gradient steps in a
+learner *process*: a thread shares the interpreter with the actor, and SB3's Python work per
+gradient step holds it, so the thread's rounds mostly take turns with the actor's steps; a
+process trains on the second core while the first steps the robot.  The learner process
+holds the model and a copy of the replay buffer; after each round it sends the actor's
+weights (a few kilobytes), and before each round it receives the buffer slots written since
+the last one.  Its round r sees exactly the transitions up to round r, and it draws from its
+own seeded generators, so a run is deterministic on one machine, as the sequential one is.
 """
 from __future__ import annotations
 
 import contextlib
 import copy
+import io
+import socket
+import subprocess
+import sys
 import threading
+from multiprocessing.connection import Connection
 
+import numpy as np
 from stable_baselines3 import SAC
 
-from sct_learner.buffers import LockedReplayBuffer
+from sct_learner.buffers import (LockedReplayBuffer, TrackedReplayBuffer, apply_slots,
+                                 buffer_slots)
 
 
 def buffer_lock(buffer):
@@ -38,7 +54,7 @@ def buffer_lock(buffer):
     return getattr(buffer, 'lock', None) or contextlib.nullcontext()
 
 
-class _Records:
+class Records:
     """Stands in for SB3's logger in the learner thread; replayed into it at the hand-over, so
     the two threads never touch the logger at the same time."""
 
@@ -57,8 +73,11 @@ class OverlappedSAC(SAC):
     reading or saving the model while it learns (``training`` does so before a checkpoint).
     """
 
+    #: The replay buffer class the split needs (a buffer of another run is adopted into it).
+    buffer_class = LockedReplayBuffer
+
     def __init__(self, *args, **kwargs):
-        kwargs.setdefault('replay_buffer_class', LockedReplayBuffer)
+        kwargs.setdefault('replay_buffer_class', self.buffer_class)
         self._learner = None
         self._learner_error = None
         self._records = None
@@ -94,8 +113,8 @@ class OverlappedSAC(SAC):
     def _lock_buffer(self):
         """A buffer of a run or checkpoint of sequential SAC gets the lock."""
         buf = self.replay_buffer
-        if buf is not None and not isinstance(buf, LockedReplayBuffer):
-            LockedReplayBuffer.adopt(buf)
+        if buf is not None and not isinstance(buf, self.buffer_class):
+            self.buffer_class.adopt(buf)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """Called by SB3 after each collected round: hand over the previous round's weights,
@@ -105,7 +124,7 @@ class OverlappedSAC(SAC):
             self._acting = copy.deepcopy(self.policy)
         else:
             self._hand_over()
-        self._records = _Records()
+        self._records = Records()
         self._learner = threading.Thread(target=self._train_round, name='sac_learner',
                                          args=(gradient_steps, batch_size), daemon=True)
         self._learner.start()
@@ -142,6 +161,163 @@ class OverlappedSAC(SAC):
             self.join_learner()
             if self._acting is not None:
                 self._hand_over()
+
+
+class ProcessOverlappedSAC(OverlappedSAC):
+    """OverlappedSAC whose training rounds run in a learner process (module doc).
+
+    The actor acts with ``self.policy``; its actor network gets the learner's weights at each
+    hand-over.  ``join_learner()`` waits for the running round and copies the learner's whole
+    state (critics, targets, optimizers, entropy coefficient) into this model, so a checkpoint
+    or a save holds what the learner has; ``learn`` starts the process and stops it at its end.
+    Demonstrations (behaviour cloning, held policy) are not taken: the learner process runs
+    SB3's own SAC update.
+    """
+
+    buffer_class = TrackedReplayBuffer
+    #: torch threads of the learner process (0: torch's default).
+    learner_threads = 1
+
+    def __init__(self, *args, **kwargs):
+        self._process = None
+        self._conn = None
+        self._round_out = False
+        self._mirrored = False
+        super().__init__(*args, **kwargs)
+
+    def _excluded_save_params(self) -> list[str]:
+        return super()._excluded_save_params() + [
+            '_process', '_conn', '_round_out', '_mirrored', 'learner_threads']
+
+    @property
+    def acting_policy(self):
+        return self.policy
+
+    # -- the learner process ------------------------------------------------------------
+    def _start(self):
+        if self._process is not None:
+            return
+        # A fresh interpreter (never a fork of one with DDS threads), started as a module so
+        # that the caller's script is not imported again, as multiprocessing's spawn would.
+        ours, theirs = socket.socketpair()
+        seed = '' if self.seed is None else str(self.seed)
+        self._process = subprocess.Popen(
+            [sys.executable, '-m', 'sct_learner.learner_process', str(theirs.fileno()),
+             str(int(self.learner_threads)), seed], pass_fds=(theirs.fileno(),))
+        theirs.close()
+        self._conn = Connection(ours.detach())
+        self._mirrored = False
+
+    def _stop(self):
+        process, conn = self._process, self._conn
+        self._process = self._conn = None
+        self._round_out = self._mirrored = False
+        if process is None:
+            return
+        with contextlib.suppress(OSError):
+            conn.send(('stop', None))
+        try:
+            process.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=5.0)
+        conn.close()
+
+    def _ask(self, kind: str, payload=None):
+        try:
+            self._conn.send((kind, payload))
+        except OSError as exc:
+            raise self._died(f'before the {kind} request') from exc
+
+    def _answer(self, kind: str):
+        while True:
+            try:
+                if self._conn.poll(1.0):
+                    got, payload = self._conn.recv()
+                    break
+            except (EOFError, OSError) as exc:
+                raise self._died(f'during the {kind} request') from exc
+            if self._process.poll() is not None:
+                raise self._died(f'during the {kind} request')
+        if got == 'error':
+            self._stop()
+            raise RuntimeError(f'a training round of the learner process failed:\n{payload}')
+        assert got == kind, (got, kind)
+        return payload
+
+    def _died(self, when: str) -> RuntimeError:
+        try:
+            code = self._process.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            code = 'none yet'
+        self._stop()
+        return RuntimeError(f'the learner process died (exit code {code}) {when}')
+
+    # -- the schedule -------------------------------------------------------------------
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        """Called by SB3 after each collected round: hand over the previous round's weights,
+        send this round's transitions and start its gradient steps in the learner process."""
+        self._hand_over()
+        self._start()
+        buf = self.replay_buffer
+        round_ = {'gradient_steps': gradient_steps, 'batch_size': batch_size,
+                  'progress': self._current_progress_remaining}
+        if self._mirrored:
+            round_['buffer'] = buffer_slots(buf, buf.take_written())
+        else:
+            buf.take_written()
+            round_['buffer'] = buffer_slots(buf, np.arange(buf.buffer_size if buf.full
+                                                           else buf.pos))
+            model = io.BytesIO()
+            self.save(model)
+            round_['model'], round_['device'] = model.getvalue(), str(self.device)
+            self._mirrored = True
+        self._ask('round', round_)
+        self._round_out = True
+
+    def _hand_over(self):
+        if not self._round_out:
+            return
+        done = self._answer('round')
+        self._round_out = False
+        import torch
+        self.policy.actor.load_state_dict(torch.load(io.BytesIO(done['actor']),
+                                                     weights_only=True))
+        self._n_updates = done['n_updates']
+        for key, value, exclude in done['records']:
+            self._logger.record(key, value, exclude=exclude)
+        self.handovers += 1
+
+    def join_learner(self):
+        """Wait for the running round and take the learner's whole state into this model."""
+        self._hand_over()
+        if self._process is None or not self._mirrored:
+            return
+        from stable_baselines3.common.save_util import load_from_zip_file, recursive_setattr
+        self._ask('state')
+        _, params, variables = load_from_zip_file(io.BytesIO(self._answer('state')),
+                                                  device=self.device)
+        self.set_parameters(params, exact_match=True, device=self.device)
+        for name, value in (variables or {}).items():
+            recursive_setattr(self, f'{name}.data', value.data)
+
+    def learn(self, *args, **kwargs):
+        """SB3's learn with the learner process running; at its end the last round finishes,
+        this model takes the learner's state and the process stops."""
+        self._start()
+        try:
+            result = SAC.learn(self, *args, **kwargs)
+        except BaseException:
+            # Keep what the learner has for the checkpoint that follows, where it can.
+            with contextlib.suppress(Exception):
+                self.join_learner()
+            self._stop()
+            raise
+        try:
+            self.join_learner()
+        finally:
+            self._stop()
+        return result
 
 
 def join_learner(model):

@@ -31,7 +31,8 @@ from sct_learner.buffers import MarkedReplayBuffer  # checkpoints may name it he
 from sct_learner.config import SacConfig, TrainConfig, from_mapping
 from sct_sim.env import SctGymEnv
 from sct_learner.episode_log import EpisodeLog, EpisodeRecord
-from sct_learner.overlapped import OverlappedSAC, buffer_lock, join_learner
+from sct_learner.overlapped import (OverlappedSAC, ProcessOverlappedSAC, buffer_lock,
+                                   join_learner)
 from sct_learner.plots import episodes_to_rate, plot_learning_curves
 from sct_learner.policies import LayerNormSACPolicy
 
@@ -285,7 +286,7 @@ def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
     if run.sac.torch_threads > 0:
         torch.set_num_threads(run.sac.torch_threads)
     tb = str(run.dir / 'tensorboard') if run.train.tensorboard else None
-    algorithm = OverlappedSAC if run.sac.overlap else SAC
+    algorithm = overlapped_class(run.sac) if run.sac.overlap else SAC
     if resume and run.has_checkpoint():
         model = algorithm.load(run.checkpoint_model, env=env, device=run.sac.device,
                          tensorboard_log=tb)
@@ -298,12 +299,23 @@ def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
                     replay_buffer_class=MarkedReplayBuffer,
                     replay_buffer_kwargs={'person_fraction': run.sac.person_fraction},
                     **run.sac.sb3_kwargs(run.train.condition))
+    if isinstance(model, ProcessOverlappedSAC):
+        model.learner_threads = run.sac.torch_threads
     # SB3's own logger set-up writes into a new SB3-<date> folder of the system's temporary
     # directory when TensorBoard is off; a run writes only into its own folder.
     session = len(list((run.dir / 'tensorboard').glob('sac_*'))) + 1 if tb else 0
     model.set_logger(configure(f'{tb}/sac_{session}' if tb else str(run.dir),
                                ['tensorboard'] if tb else []))
     return model
+
+
+def overlapped_class(sac: SacConfig):
+    """The SAC class of the overlapped split that ``sac.learner`` names."""
+    classes = {'thread': OverlappedSAC, 'process': ProcessOverlappedSAC}
+    if sac.learner not in classes:
+        raise ValueError(f'sac.learner must be one of {", ".join(classes)}, got '
+                         f'{sac.learner!r}')
+    return classes[sac.learner]
 
 
 def add_demos(model: SAC, run: Run, transitions: list, sources: list):
@@ -495,6 +507,11 @@ def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg:
         if completed is not None:
             print(f'resume: episode {completed} was checkpointed but not logged; logged it '
                   'from the checkpoint')
+    if run.sac.overlap and overlapped_class(run.sac) is ProcessOverlappedSAC and (
+            demos or (run.dir / 'demos.json').exists()):
+        raise ValueError('sac.learner process does not take demonstrations (its learner runs '
+                         "SB3's own update, without the behaviour cloning and the held "
+                         'policy): use sac.learner thread')
     env = make_env(run.log.next_episode)
     env.scene_seed = cfg.episode_seed
     result = None

@@ -1,16 +1,21 @@
 """The overlapped actor / learner split trains with real SB3 SAC on the real sim and SCT: its
-gradient steps run in the learner thread, the actor gets the weights one round late, exactly,
-and runs checkpoint, resume and log as sequential ones do."""
+gradient steps run in the learner thread (or the learner process), the actor gets the weights
+one round late, exactly, and runs checkpoint, resume and log as sequential ones do."""
 import json
+import os
+import signal
 import threading
 
 import numpy as np
+import pytest
 import torch
+from stable_baselines3.common.callbacks import BaseCallback
 
+from sct_learner.buffers import TrackedReplayBuffer
 from sct_learner.config import SacConfig, TrainConfig
 from sct_sim.env import InProcessBackend, SctGymEnv
-from sct_learner.overlapped import LockedReplayBuffer, OverlappedSAC
-from sct_learner.training import train
+from sct_learner.overlapped import LockedReplayBuffer, OverlappedSAC, ProcessOverlappedSAC
+from sct_learner.training import overlapped_class, train
 
 STEPS = 10  # sim step limit: short episodes
 
@@ -93,19 +98,24 @@ def test_actions_come_from_the_actor_copy_not_the_learner():
     assert np.array_equal(got, expected)
 
 
-def test_an_overlapped_run_logs_checkpoints_and_resumes(tmp_path):
+@pytest.mark.parametrize('learner', ['thread', 'process'])
+def test_an_overlapped_run_logs_checkpoints_and_resumes(tmp_path, learner):
     cfg = TrainConfig(episodes=6, run='ov', runs_dir=str(tmp_path), checkpoint_every=1,
                       tensorboard=False, progress=False, stop_success_rate=0.0)
-    sac = SacConfig(buffer_size=2000, learning_starts=20, overlap=True)
+    sac = SacConfig(buffer_size=2000, learning_starts=20, overlap=True, learner=learner)
     result = train(_env, cfg, sac)
     run = result.run_dir
     lines = [json.loads(x) for x in (run / 'episodes.jsonl').read_text().splitlines()]
     assert [r['episode'] for r in lines] == list(range(1, 7))
-    model = OverlappedSAC.load(run / 'checkpoints' / 'model.zip')
+    cls = overlapped_class(sac)
+    model = cls.load(run / 'checkpoints' / 'model.zip')
     model.load_replay_buffer(run / 'checkpoints' / 'replay_buffer.pkl')
     # The checkpoint holds exactly the logged transitions, and the learner trained.
     assert model.replay_buffer.size() == sum(r['length'] for r in lines)
     assert model._n_updates > 0
+    # ... and the learner's critics, not the ones the model was built with.
+    fresh = cls('MlpPolicy', _env(), seed=0, verbose=0, **sac.sb3_kwargs('sct-shaped'))
+    assert not _same(_weights(fresh.critic), _weights(model.critic))
     more = TrainConfig(**{**cfg.__dict__, 'episodes': 8})
     result = train(_env, more, sac, resume=True)
     lines = (result.run_dir / 'episodes.jsonl').read_text().splitlines()
@@ -125,3 +135,93 @@ def test_a_failing_training_round_is_raised_in_the_actor():
         assert 'learner thread failed' in str(exc) and exc.__cause__ is not None
     else:
         raise AssertionError('the failure of the learner thread was lost')
+
+
+# --------------------------------------------------------------------------- learner process
+
+class WatchedProcess(ProcessOverlappedSAC):
+    """Records the learner process's pid and, at each training call, the weights the actor
+    acts with from then on."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.pids, self.acting_at_call = [], []
+
+    def _start(self):
+        super()._start()
+        self.pids.append(self._process.pid)
+
+    def train(self, gradient_steps, batch_size=64):
+        super().train(gradient_steps, batch_size)
+        self.acting_at_call.append(_weights(self.policy.actor))
+
+
+def test_the_learner_process_trains_and_hands_over_after_every_round():
+    model = _model(_env(), cls=WatchedProcess)
+    start = _weights(model.policy.actor)
+    critic, ent = _weights(model.critic), model.log_ent_coef.item()
+    model.learn(total_timesteps=200)
+    rounds = (200 - 40) // 8
+    assert model._n_updates == rounds * 8 and model.handovers == rounds
+    assert len(set(model.pids)) == 1 and model.pids[0] != os.getpid()
+    assert model._process is None                             # stopped at the end of learn
+    calls = model.acting_at_call
+    # Round 1 trains while round 2 is collected with the initial weights; from then on every
+    # hand-over brings the weights of one more round.
+    assert _same(calls[0], start)
+    assert all(not _same(calls[k], calls[k - 1]) for k in range(1, len(calls)))
+    # At the end the model has the learner's whole state: actor, critics, entropy coefficient.
+    assert not _same(_weights(model.policy.actor), calls[-1])
+    assert not _same(_weights(model.critic), critic) and model.log_ent_coef.item() != ent
+    assert isinstance(model.replay_buffer, TrackedReplayBuffer)
+    assert model.replay_buffer.size() == 200
+
+
+def test_the_learner_process_is_deterministic():
+    """Round r sees exactly the transitions up to round r, and the learner draws from its
+    own seeded generators: the same seed gives the same run."""
+    runs = []
+    for _ in range(2):
+        model = _model(_env(), cls=ProcessOverlappedSAC)
+        model.learn(total_timesteps=160)
+        buf = model.replay_buffer
+        runs.append((_weights(model.policy), buf.actions[:buf.pos].copy()))
+    assert _same(runs[0][0], runs[1][0])
+    assert np.array_equal(runs[0][1], runs[1][1])
+
+
+def test_a_dead_learner_process_is_reported_and_the_run_keeps_its_data():
+    class Kill(BaseCallback):
+        def _on_step(self):
+            if self.model.num_timesteps == 100:
+                os.kill(self.model._process.pid, signal.SIGKILL)
+            return True
+
+    model = _model(_env(), cls=ProcessOverlappedSAC)
+    with pytest.raises(RuntimeError, match=r'learner process died \(exit code -9\)'):
+        model.learn(total_timesteps=300, callback=Kill())
+    assert model._process is None
+    assert model.replay_buffer.size() >= 100                 # the collected steps are kept
+
+
+def test_a_failing_round_of_the_learner_process_is_raised_with_its_traceback():
+    class Failing(ProcessOverlappedSAC):
+        def train(self, gradient_steps, batch_size=64):
+            super().train(gradient_steps, -1)                 # a batch of -1 cannot be drawn
+
+    model = _model(_env(), cls=Failing)
+    with pytest.raises(RuntimeError, match='learner process failed') as info:
+        model.learn(total_timesteps=120)
+    assert 'Traceback' in str(info.value) and model._process is None
+
+
+def test_the_learner_is_a_thread_or_a_process_and_nothing_else(tmp_path):
+    assert overlapped_class(SacConfig(learner='thread')) is OverlappedSAC
+    assert overlapped_class(SacConfig(learner='process')) is ProcessOverlappedSAC
+    with pytest.raises(ValueError, match="sac.learner must be one of thread, process, got 'gpu'"):
+        overlapped_class(SacConfig(learner='gpu'))
+    cfg = TrainConfig(episodes=2, run='demo', runs_dir=str(tmp_path), tensorboard=False,
+                      progress=False)
+    sac = SacConfig(overlap=True, learner='process')
+    with pytest.raises(ValueError, match='sac.learner process does not take demonstrations'):
+        train(_env, cfg, sac, demos=([object()], ['demo.json']))

@@ -1,0 +1,72 @@
+"""The learner process of ``sct_learner.overlapped.ProcessOverlappedSAC`` (ROS-free): SB3's
+SAC update on a copy of the model and of the replay buffer, one training round per request
+from the actor's process over a socket it inherits.
+
+    python -m sct_learner.learner_process FD THREADS SEED    (started by ProcessOverlappedSAC)
+
+Requests and answers are (kind, payload) pairs: ('round', the buffer slots written since the
+last round, the model with the first) -> ('round', actor weights, update count, logged
+figures); ('state', None) -> ('state', the whole model as SB3 saves it); ('stop', None) ends
+it, as does the actor's end of the socket closing.  A failure is answered ('error',
+traceback) and the process waits for the next request.
+"""
+from __future__ import annotations
+
+import io
+import signal
+import sys
+import traceback
+from multiprocessing.connection import Connection
+
+from stable_baselines3 import SAC
+
+from sct_learner.buffers import apply_slots
+from sct_learner.overlapped import Records
+
+
+def serve(conn, threads: int, seed):
+    """The learner process: SB3's SAC.train on its copy of the model and the buffer, one
+    round per request; it ends when asked or when the actor's end of the pipe closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the actor's to handle
+    import torch
+    if threads > 0:
+        torch.set_num_threads(threads)
+    from stable_baselines3.common.utils import set_random_seed
+    model = None
+    while True:
+        try:
+            kind, payload = conn.recv()
+        except (EOFError, OSError):
+            return
+        if kind == 'stop':
+            return
+        try:
+            if kind == 'round':
+                if 'model' in payload:
+                    model = SAC.load(io.BytesIO(payload['model']), device=payload['device'])
+                    if seed is not None:
+                        set_random_seed(seed)
+                apply_slots(model.replay_buffer, payload['buffer'])
+                model._current_progress_remaining = payload['progress']
+                records = model._logger = Records()
+                SAC.train(model, payload['gradient_steps'], payload['batch_size'])
+                actor = io.BytesIO()
+                torch.save(model.actor.state_dict(), actor)
+                reply = ('round', {'actor': actor.getvalue(), 'n_updates': model._n_updates,
+                                   'records': records.items})
+            else:  # 'state'
+                state = io.BytesIO()
+                model.save(state)
+                reply = ('state', state.getvalue())
+        except BaseException:
+            reply = ('error', traceback.format_exc())
+        conn.send(reply)
+
+
+def main(argv=None):
+    fd, threads, seed = (sys.argv[1:] if argv is None else argv)
+    serve(Connection(int(fd)), int(threads), int(seed) if seed else None)
+
+
+if __name__ == '__main__':
+    main()
