@@ -57,11 +57,11 @@ def test_graph_and_in_process_backends_give_identical_transitions(ros_node):
         rclpy.shutdown(context=ctx)
 
 
-def run_train(tmp_path, *args, timeout=420):
+def run_train(tmp_path, *args, params=(), timeout=420):
     argv = [str(executable('sct_learner', 'train')), '--runs-dir', str(tmp_path / 'runs'),
             '--no-progress', '--learning-starts', '60', *args, '--ros-args',
             '-p', 'sac.buffer_size:=20000', '-p', 'checkpoint_every:=1',
-            '-p', 'tensorboard:=false', '-p', 'step_timeout:=20.0']
+            '-p', 'tensorboard:=false', '-p', 'step_timeout:=20.0', *params]
     return subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
 
 
@@ -87,6 +87,22 @@ def test_short_training_run_checkpoints_plots_and_resumes(ros_node, tmp_path):
     assert again[:2] == lines                       # nothing logged before is lost or rewritten
     assert again[2]['steps_total'] > steps_before    # the model's step counter went on
     assert again[2]['wall_time'] >= lines[-1]['wall_time']
+
+
+def test_the_train_node_learns_with_the_learner_process(ros_node, tmp_path):
+    """sac.learner process through the graph: the gradient steps run in a process of their
+    own, and the run logs, checkpoints and saves the learner's model."""
+    from sct_learner.overlapped import ProcessOverlappedSAC
+    start_graph(ros_node)
+    done = run_train(tmp_path, '--run', 'proc', '--episodes', '2', '--seed', '4',
+                     params=('-p', 'sac.overlap:=true', '-p', 'sac.learner:=process'))
+    assert done.returncode == 0, done.stdout + done.stderr
+    run = tmp_path / 'runs' / 'proc'
+    lines = [json.loads(x) for x in (run / 'episodes.jsonl').read_text().splitlines()]
+    assert [r['episode'] for r in lines] == [1, 2]
+    model = ProcessOverlappedSAC.load(run / 'model.zip')
+    steps = lines[-1]['steps_total']
+    assert model._n_updates == (steps - 60) // 8 * 8 > 0       # every round past learning_starts
 
 
 def test_sim_killed_mid_episode_gives_a_clear_error(ros_node, tmp_path):
