@@ -45,8 +45,7 @@ from multiprocessing.connection import Connection
 import numpy as np
 from stable_baselines3 import SAC
 
-from sct_learner.buffers import (LockedReplayBuffer, TrackedReplayBuffer, apply_slots,
-                                 buffer_slots)
+from sct_learner.buffers import LockedReplayBuffer, TrackedReplayBuffer, buffer_slots
 
 
 def buffer_lock(buffer):
