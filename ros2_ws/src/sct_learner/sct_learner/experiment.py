@@ -130,6 +130,10 @@ def parse_args(argv):
         args.variant['demo_unsteadiness'] = unsteady
     elif args.demo_unsteadiness is not None:
         p.error('--demo-unsteadiness needs --demos')
+    learner = args.variant.get('sac_parameters', {}).get('learner', SacConfig.learner)
+    if args.demos and args.overlap and learner == 'process':
+        p.error('--demos needs the learner thread with --overlap: the learner process runs '
+                "SB3's own update, without the behaviour cloning and the held policy")
     if args.variant and args.backend != 'inprocess':
         p.error('--template, --demos and the --*-param options need --backend inprocess')
     args.conditions = [c.strip() for c in args.conditions.split(',') if c.strip()]

@@ -147,7 +147,9 @@ def test_experiment_demonstrations_record_the_stand_ins_unsteadiness(capsys):
         'demos': 5, 'demo_unsteadiness': 0.0}
     for argv, named in ((['--demo-unsteadiness', '0.1'], '--demo-unsteadiness needs --demos'),
                         (sct + ['--demo-unsteadiness', 'nan'],
-                         '--demo-unsteadiness must be 0 or more, got nan')):
+                         '--demo-unsteadiness must be 0 or more, got nan'),
+                        (sct + ['--overlap', '--sac-param', 'learner=process'],
+                         '--demos needs the learner thread with --overlap')):
         with pytest.raises(SystemExit):
             parse_args(argv)
         assert named in capsys.readouterr().err
