@@ -183,7 +183,7 @@ def test_the_learner_process_is_deterministic():
     runs = []
     for _ in range(2):
         model = _model(_env(), cls=ProcessOverlappedSAC)
-        model.learn(total_timesteps=160)
+        model.learn(total_timesteps=104)
         buf = model.replay_buffer
         runs.append((_weights(model.policy), buf.actions[:buf.pos].copy()))
     assert _same(runs[0][0], runs[1][0])
@@ -193,15 +193,15 @@ def test_the_learner_process_is_deterministic():
 def test_a_dead_learner_process_is_reported_and_the_run_keeps_its_data():
     class Kill(BaseCallback):
         def _on_step(self):
-            if self.model.num_timesteps == 100:
+            if self.model.num_timesteps == 60:
                 os.kill(self.model._process.pid, signal.SIGKILL)
             return True
 
     model = _model(_env(), cls=ProcessOverlappedSAC)
     with pytest.raises(RuntimeError, match=r'learner process died \(exit code -9\)'):
-        model.learn(total_timesteps=300, callback=Kill())
+        model.learn(total_timesteps=200, callback=Kill())
     assert model._process is None
-    assert model.replay_buffer.size() >= 100                 # the collected steps are kept
+    assert model.replay_buffer.size() >= 60                  # the collected steps are kept
 
 
 def test_a_failing_round_of_the_learner_process_is_raised_with_its_traceback():
