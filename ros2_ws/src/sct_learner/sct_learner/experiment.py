@@ -130,10 +130,13 @@ def parse_args(argv):
         args.variant['demo_unsteadiness'] = unsteady
     elif args.demo_unsteadiness is not None:
         p.error('--demo-unsteadiness needs --demos')
-    learner = args.variant.get('sac_parameters', {}).get('learner', SacConfig.learner)
-    if args.demos and args.overlap and learner == 'process':
-        p.error('--demos needs the learner thread with --overlap: the learner process runs '
-                "SB3's own update, without the behaviour cloning and the held policy")
+    if args.demos:
+        from sct_learner.training import check_demos_allowed
+        try:
+            check_demos_allowed(merged(SacConfig(overlap=args.overlap),
+                                       args.variant.get('sac_parameters', {}), '--sac-param'))
+        except ValueError as exc:
+            p.error(str(exc))
     if args.variant and args.backend != 'inprocess':
         p.error('--template, --demos and the --*-param options need --backend inprocess')
     args.conditions = [c.strip() for c in args.conditions.split(',') if c.strip()]

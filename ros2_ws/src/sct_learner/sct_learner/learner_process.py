@@ -18,7 +18,9 @@ import sys
 import traceback
 from multiprocessing.connection import Connection
 
+import torch
 from stable_baselines3 import SAC
+from stable_baselines3.common.utils import set_random_seed
 
 from sct_learner.buffers import apply_slots
 from sct_learner.overlapped import Records
@@ -28,10 +30,8 @@ def serve(conn, threads: int, seed):
     """The learner process: SB3's SAC.train on its copy of the model and the buffer, one
     round per request; it ends when asked or when the actor's end of the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the actor's to handle
-    import torch
     if threads > 0:
         torch.set_num_threads(threads)
-    from stable_baselines3.common.utils import set_random_seed
     model = None
     while True:
         try:

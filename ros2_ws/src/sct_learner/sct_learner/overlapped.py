@@ -43,6 +43,7 @@ import threading
 from multiprocessing.connection import Connection
 
 import numpy as np
+import torch
 from stable_baselines3 import SAC
 
 from sct_learner.buffers import LockedReplayBuffer, TrackedReplayBuffer, buffer_slots
@@ -205,7 +206,6 @@ class ProcessOverlappedSAC(OverlappedSAC):
              str(int(self.learner_threads)), seed], pass_fds=(theirs.fileno(),))
         theirs.close()
         self._conn = Connection(ours.detach())
-        self._mirrored = False
 
     def _stop(self):
         process, conn = self._process, self._conn
@@ -279,7 +279,6 @@ class ProcessOverlappedSAC(OverlappedSAC):
             return
         done = self._answer('round')
         self._round_out = False
-        import torch
         self.policy.actor.load_state_dict(torch.load(io.BytesIO(done['actor']),
                                                      weights_only=True))
         self._n_updates = done['n_updates']

@@ -318,6 +318,14 @@ def overlapped_class(sac: SacConfig):
     return classes[sac.learner]
 
 
+def check_demos_allowed(sac: SacConfig):
+    """Raise ValueError when these SAC settings cannot start from demonstrations."""
+    if sac.overlap and overlapped_class(sac) is ProcessOverlappedSAC:
+        raise ValueError('sac.learner process does not take demonstrations: --demos needs the '
+                         'learner thread with --overlap (the learner process runs SB3\'s own '
+                         'update, without the behaviour cloning and the held policy)')
+
+
 def add_demos(model: SAC, run: Run, transitions: list, sources: list):
     """Start a new run from demonstrations (demos.json in the run folder says what was done):
 
@@ -507,11 +515,8 @@ def train(make_env: Callable[[int], SctGymEnv], train_cfg: TrainConfig, sac_cfg:
         if completed is not None:
             print(f'resume: episode {completed} was checkpointed but not logged; logged it '
                   'from the checkpoint')
-    if run.sac.overlap and overlapped_class(run.sac) is ProcessOverlappedSAC and (
-            demos or (run.dir / 'demos.json').exists()):
-        raise ValueError('sac.learner process does not take demonstrations (its learner runs '
-                         "SB3's own update, without the behaviour cloning and the held "
-                         'policy): use sac.learner thread')
+    if demos or (run.dir / 'demos.json').exists():
+        check_demos_allowed(run.sac)
     env = make_env(run.log.next_episode)
     env.scene_seed = cfg.episode_seed
     result = None

@@ -234,14 +234,9 @@ class CartesianController:
             q = np.clip(q + dq, self.lower, self.upper)
         return q, err_norm
 
-    def _wrist_offset(self, target: pin.SE3) -> np.ndarray:
-        """The target's wrist centre relative to the shoulder centre (m)."""
-        link7 = target * self.tool_in_link7.inverse()
-        return link7.act(robot_mod.WRIST_IN_LINK7) - robot_mod.SHOULDER
-
     def reachable(self, target: pin.SE3) -> TargetCheck:
         """Whether the target's wrist centre lies inside the arm's reach shell."""
-        distance = float(np.linalg.norm(self._wrist_offset(target)))
+        distance = robot_mod.wrist_distance(target * self.tool_in_link7.inverse())
         lo, hi = self.reach
         if distance > hi:
             return TargetCheck(False, f'target out of reach: wrist {distance:.3f} m from the '
@@ -254,7 +249,7 @@ class CartesianController:
     def nearest_reachable(self, target: pin.SE3) -> pin.SE3:
         """The target with its wrist centre moved along the line from the shoulder into the
         reach shell (unchanged when it is inside); the orientation is kept."""
-        offset = self._wrist_offset(target)
+        offset = robot_mod.wrist_offset(target * self.tool_in_link7.inverse())
         distance = float(np.linalg.norm(offset))
         lo, hi = self.reach
         # A micrometre inside the shell, so that the moved target passes reachable().

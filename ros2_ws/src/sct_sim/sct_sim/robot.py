@@ -81,10 +81,14 @@ def build_pinocchio_model(tool_placement: pin.SE3 | None = None) -> pin.Model:
     return model
 
 
+def wrist_offset(flange_or_link7: pin.SE3) -> np.ndarray:
+    """The wrist centre relative to the shoulder centre for a link7 pose (m)."""
+    return flange_or_link7.act(WRIST_IN_LINK7) - SHOULDER
+
+
 def wrist_distance(flange_or_link7: pin.SE3) -> float:
     """Distance shoulder centre to wrist centre for a link7 pose (m)."""
-    wrist = flange_or_link7.act(WRIST_IN_LINK7)
-    return float(np.linalg.norm(wrist - SHOULDER))
+    return float(np.linalg.norm(wrist_offset(flange_or_link7)))
 
 
 def reach_limits(margin: float = 0.01) -> tuple[float, float]:
