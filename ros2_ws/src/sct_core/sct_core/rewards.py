@@ -9,8 +9,9 @@ sct-sparse     ``- a^T R a`` + terminal (Eq. 10-11 without the shaping term, R =
                -20 spill; R see below)
 shaped         Eq. 6-9: ``15 (j_{t-1} - j_t)`` (+0.2 when j_t <= 0.065 m, the paper's 0.04
                m does not fit this scene: see below) + r_tilt / 4 with Euler-angle changes
-               of the thermos tip in the mug tip frame; terminal +200 success, -20 collision
-               (Table I's collision penalty, see below)
+               of the thermos tip in the mug tip frame; terminal +200 success, -20
+               collision (Table I's collision penalty, see below); on request a tilt
+               phase (Table I, see below)
 sparse         terminal only (+20 success, -20 collision, -20 spill: the paper says RL-Sparse
                uses the same function as RL-SCT-Sparse; the action cost is left out as
                DESIGN.md asks)
@@ -52,6 +53,26 @@ succeed, and RL-Shaped learned to drive into the mug (seed 0: 1,118 collisions a
 in 1,250 episodes, bench/results/fig5-shaped-near-4cm).  The threshold is therefore 0.065 m
 here, the farthest of those exits rounded up; ``make_reward('shaped', {'near_distance':
 0.04})`` gives the paper's value.
+
+RL-Shaped's tilt phase
+----------------------
+Table I divides RL-Shaped's reward into three phases like the template's states, and its Tilt
+phase gives "reward for moving and tilting towards the target simultaneously"; Eq. 7-8 have
+two branches, and the far one charges for every angle change.  In this scene the pouring
+branch cannot be reached upright: the upright thermos (15 cm long, 3.8 cm in radius, its tip
+the centre of the opening) cannot bring its tip within about 10 cm of the mug tip, since
+beside the mug (9.5 cm tall) its bottom reaches the table and over the mug the rim; only a
+tilted thermos gets closer (``bench/baseline_pours.py`` tilts 75 degrees 17 cm over the mug
+before it comes down, and the balls leave at about 100 degrees).  So Eq. 8 as printed charges
+all of the approach tilt and pays only for the last 25-40 degrees of a pour, after a 6-D
+motion that exploration has to find unpaid.  ``make_reward('shaped', {'tilt_distance':
+0.2})`` adds a tilt phase: between near_distance and tilt_distance (0.20 m, where the
+template's Tilt state starts) the change of the pouring angle is paid as in the pouring branch
+(20 times, towards the mug) while the angle is under tilt_cap_deg (60 degrees, the template's
+approach tilt), and charged as in the far branch above it; the other two angles are charged as
+everywhere.  It stays an option, off by default: it did not make RL-Shaped learn (seeds 0
+and 1, 1,250 episodes each: one success; with a spill penalty of -20 as well, none;
+bench/README.md, "Fig. 5").
 
 RL-Shaped's collision penalty
 -----------------------------
@@ -179,18 +200,28 @@ def shaped_terms(j_prev, j_now, rpy_prev, rpy_now, p=None):
     r_dist = 15 (j_{t-1} - j_t) [+ 0.2 if j_t <= near_distance];  r_tilt = -|da_x| - |da_y| - |da_z| far
     from the mug, 20 da_x - |da_y| - |da_z| near it; r = r_dist + r_tilt / 4.  da are the
     changes of roll, pitch, yaw (wrapped to (-pi, pi]).  Which Euler angle is the pouring one
-    (x = roll in the paper) and its sign come from ShapedParams.pour_axis.
+    (x = roll in the paper) and its sign come from ShapedParams.pour_axis.  Between
+    near_distance and tilt_distance (Table I's Tilt phase, see "RL-Shaped's tilt phase" above)
+    the pouring angle's change is paid as near the mug while the angle stays under
+    tilt_cap_deg, and charged as far from it beyond.
     """
     p = p or ShapedParams()
     index, sign = parse_axis(p.pour_axis)
     near = j_now <= p.near_distance
+    tilting = not near and j_now <= p.tilt_distance
     dist = p.distance_gain * (j_prev - j_now)
     bonus = p.near_bonus if near else 0.0
     deltas = [wrap_angle(b - a) for a, b in zip(rpy_prev, rpy_now)]
     tilt = 0.0
     for i, d in enumerate(deltas):
-        if near and i == index:
+        if i == index and near:
             tilt += p.tilt_gain * sign * d
+        elif i == index and tilting:
+            cap = math.radians(p.tilt_cap_deg)
+            before = sign * rpy_prev[i]
+            after = before + sign * d
+            tilt += p.tilt_gain * (min(after, cap) - min(before, cap))
+            tilt -= abs(max(after, cap) - max(before, cap))
         else:
             tilt -= abs(d)
     return dist, bonus, p.tilt_weight * tilt
@@ -262,6 +293,14 @@ class ShapedParams(TerminalParams):
     pour_axis: str = '+x'
     """Euler angle (x roll, y pitch, z yaw of the tool in the target frame) whose increase
     is rewarded while near, with its sign."""
+    tilt_distance: float = 0.0
+    """Tip-to-tip distance (m) under which, down to near_distance, tilting towards the mug
+    is paid as in the pouring branch up to tilt_cap_deg (Table I's Tilt phase, an option; 0,
+    the default, gives Eq. 8 as printed; see "RL-Shaped's tilt phase" above).  0.20 is the
+    pouring template's tilt_distance."""
+    tilt_cap_deg: float = 60.0
+    """Pouring angle (deg) up to which tilting is paid between near_distance and
+    tilt_distance; the balls stay in the thermos (the pouring template's approach_tilt_deg)."""
 
 
 @dataclasses.dataclass

@@ -96,11 +96,36 @@ def test_sparse_is_terminal_only():
 # ------------------------------------------------------------------ Eq. 6-9
 
 def test_eq6_to_8_far_from_the_mug():
-    # j 0.10 -> 0.08 (> 0.04): r_dist = 15 * 0.02 = 0.3
+    # j 0.10 -> 0.08 (> 0.065): r_dist = 15 * 0.02 = 0.3
     # d(rpy) = (0.05, -0.1, 0.05): r_tilt = -0.2;  r = 0.3 - 0.2 / 4 = 0.25
     dist, bonus, tilt = shaped_terms(0.10, 0.08, (0.1, 0.2, -0.1), (0.15, 0.1, -0.05))
     assert (dist, bonus, tilt) == pytest.approx((0.3, 0.0, -0.05))
     assert dist + bonus + tilt == pytest.approx(0.25)
+
+
+def test_the_tilt_phase_pays_tilting_towards_the_mug_up_to_its_cap():
+    p = ShapedParams(tilt_distance=0.2)
+    cap = math.radians(p.tilt_cap_deg)
+    # j 0.10 (between 0.065 and 0.20): roll 0.1 -> 0.15 paid 20x, the others charged
+    dist, bonus, tilt = shaped_terms(0.10, 0.10, (0.1, 0.2, -0.1), (0.15, 0.1, -0.05), p)
+    assert (dist, bonus, tilt) == pytest.approx((0.0, 0.0, (20 * 0.05 - 0.1 - 0.05) / 4))
+    # tilting away from the mug costs as much as tilting towards it pays
+    assert shaped_terms(0.1, 0.1, (0.15, 0, 0), (0.1, 0, 0), p)[2] == pytest.approx(
+        -20 * 0.05 / 4)
+    # beyond the cap (where the balls would roll out far from the mug) only charged
+    assert shaped_terms(0.1, 0.1, (cap, 0, 0), (cap + 0.1, 0, 0), p)[2] == pytest.approx(
+        -0.1 / 4)
+    # a step across the cap: the part below paid, the part above charged
+    assert shaped_terms(0.1, 0.1, (cap - 0.05, 0, 0), (cap + 0.05, 0, 0), p)[2] == \
+        pytest.approx((20 * 0.05 - 0.05) / 4)
+    # from 0.20 m in (the pouring template's tilt_distance); beyond, the far branch
+    assert shaped_terms(0.2, 0.2, (0, 0, 0), (0.1, 0, 0), p)[2] == pytest.approx(20 * 0.1 / 4)
+    assert shaped_terms(0.2, 0.201, (0, 0, 0), (0.1, 0, 0), p)[2] == pytest.approx(-0.1 / 4)
+    # near the mug the pouring branch pays on past the cap
+    assert shaped_terms(0.05, 0.05, (cap, 0, 0), (cap + 0.1, 0, 0), p)[2] == pytest.approx(
+        20 * 0.1 / 4)
+    # off by default: Eq. 8 as printed charges the same tilt at j = 0.10
+    assert shaped_terms(0.1, 0.1, (0.1, 0, 0), (0.15, 0, 0))[2] == pytest.approx(-0.05 / 4)
 
 
 def test_eq6_to_8_near_the_mug():
