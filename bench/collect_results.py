@@ -83,6 +83,9 @@ def finished_runs(src: pathlib.Path) -> dict:
     the order of config.CONDITIONS, seeds in numeric order; the random-policy figures from the
     folder's cache."""
     from sct_learner.config import CONDITIONS
+    if not (src / 'results.json').exists():
+        raise SystemExit(f'collect_results: {src} has no results.json: no run of it has '
+                         f'finished yet (the experiment writes it as the first run ends)')
     results = json.loads((src / 'results.json').read_text())
     runs = {c: dict(r) for c, r in results['conditions'].items()}
     for marker in src.glob(f'*-s*/{RESULT_FILE}'):
