@@ -80,11 +80,12 @@ def test_recording_the_real_graph_keeps_every_message(ros_node, tmp_path):
         assert reset.wait_for_service(timeout_sec=60)
         # Warm-up episodes (ids from 100) until one's action, state and status are in the live
         # bag: then this client's, the sim's and the engine's publishers have matched the
-        # recorder (on a loaded machine the client's can match seconds after the others).
+        # recorder (on a loaded machine the client's can match seconds after the others, and
+        # the recorder may create the bag only after the first warm-up episode).
         for warm_up in range(100, 130):
             list(run_episode(warm_up, 1, 1))
             try:
-                wait_for(lambda: len({t for t, _, m in iter_decoded(
+                wait_for(lambda: bag.exists() and len({t for t, _, m in iter_decoded(
                     bag, ['/sct/action', '/robot/state', '/sct/status']) if m.episode >= 100})
                     == 3, 2.0, interval=0.2, what='a warm-up episode in the bag')
                 break
