@@ -214,7 +214,7 @@ def shaped_terms(j_prev, j_now, rpy_prev, rpy_now, p=None):
     deltas = [wrap_angle(b - a) for a, b in zip(rpy_prev, rpy_now)]
     tilt = 0.0
     for i, d in enumerate(deltas):
-        if i == index and near:
+        if near and i == index:
             tilt += p.tilt_gain * sign * d
         elif i == index and tilting:
             cap = math.radians(p.tilt_cap_deg)
@@ -300,7 +300,8 @@ class ShapedParams(TerminalParams):
     pouring template's tilt_distance."""
     tilt_cap_deg: float = 60.0
     """Pouring angle (deg) up to which tilting is paid between near_distance and
-    tilt_distance; the balls stay in the thermos (the pouring template's approach_tilt_deg)."""
+    tilt_distance (the pouring template's approach_tilt_deg; moved fast, the balls can leave
+    below it)."""
 
 
 @dataclasses.dataclass
