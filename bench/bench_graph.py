@@ -148,7 +148,9 @@ def main():
         first_episode = 1
         for mode in modes:
             node = rclpy.create_node(f'bench_graph_learner_{mode}')
-            env = SctGymEnv(GraphBackend(node, 3), first_episode=first_episode,
+            # No recorder runs here (record=False): the backend is told so instead of looking
+            # for one for GraphBackend.RECORDER_DISCOVERY seconds at the start of the timing.
+            env = SctGymEnv(GraphBackend(node, 3, recorder=''), first_episode=first_episode,
                             scene_seed=lambda e: e - first_episode + 1)
             profile = None
             if args.profile and mode == 'sequential':
