@@ -27,6 +27,8 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
 def train_steps(env, steps, learning_starts, seed, mode='sequential'):
+    """(steps/s from the first step to the end of learn(), seconds of learn()'s start-up
+    before the first step)."""
     import dataclasses
     import torch
     from stable_baselines3 import SAC
@@ -36,10 +38,23 @@ def train_steps(env, steps, learning_starts, seed, mode='sequential'):
     torch.set_num_threads(sac.torch_threads)
     algorithm = SAC if mode == 'sequential' else overlapped_class(
         dataclasses.replace(sac, overlap=True, learner=mode))
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Clock(BaseCallback):
+        """Starts the clock after learn()'s first reset: through the graph that reset also
+        waits for DDS to discover the new learner node (seconds), a start-up cost, not a
+        per-step one."""
+        def _on_training_start(self):
+            self.t0 = time.perf_counter()
+
+        def _on_step(self):
+            return True
+
     model = algorithm('MlpPolicy', env, seed=seed, verbose=0, **sac.sb3_kwargs('sct-shaped'))
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=steps)
-    return steps / (time.perf_counter() - t0)
+    clock = Clock()
+    t_call = time.perf_counter()
+    model.learn(total_timesteps=steps, callback=clock)
+    return steps / (time.perf_counter() - clock.t0), clock.t0 - t_call
 
 
 class Profiler:
@@ -125,10 +140,11 @@ def main():
     from sct_sim.env import InProcessBackend, SctGymEnv
     inproc = {}
     for mode in modes:
-        inproc[mode] = train_steps(
+        inproc[mode], start = train_steps(
             SctGymEnv(InProcessBackend('sct-shaped'), scene_seed=lambda e: e),
             args.steps, args.learning_starts, args.seed, mode)
-        print(f'in-process, {MODES[mode]}: {inproc[mode]:.1f} steps/s', flush=True)
+        print(f'in-process, {MODES[mode]}: {inproc[mode]:.1f} steps/s (start-up {start:.1f} s)',
+              flush=True)
 
     import rclpy
     from sct_learner.bringup import Console, Graph, wait_ready
@@ -156,15 +172,16 @@ def main():
             if args.profile and mode == 'sequential':
                 pids = {'learner': os.getpid(), **{c.label: c.proc.pid for c in children}}
                 profile = Profiler(pathlib.Path(args.profile), pids)
-            over_graph[mode] = train_steps(env, args.steps, args.learning_starts, args.seed,
-                                           mode)
+            over_graph[mode], start = train_steps(env, args.steps, args.learning_starts,
+                                                  args.seed, mode)
             if profile is not None:
                 summary = profile.stop(args.steps)
             first_episode = env.next_episode
             env.close()
             node.destroy_node()
             under = ' (under the profiler)' if profile else ''
-            print(f'graph, {MODES[mode]}: {over_graph[mode]:.1f} steps/s{under}', flush=True)
+            print(f'graph, {MODES[mode]}: {over_graph[mode]:.1f} steps/s{under} (start-up '
+                  f'{start:.1f} s)', flush=True)
         rclpy.try_shutdown()
     finally:
         graph.stop()
