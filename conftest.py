@@ -47,6 +47,13 @@ def _ros_domain_per_test():
     os.environ['ROS_DOMAIN_ID'] = str(_BASE_DOMAIN)
 
 
+@pytest.fixture(scope='session', autouse=True)
+def _sb3_logs_under_pytest(tmp_path_factory):
+    """A model whose test does not set its logger gets SB3's default one, which makes a new
+    SB3-<date> folder in the system's temporary directory; the tests' go under pytest's."""
+    os.environ['SB3_LOGDIR'] = str(tmp_path_factory.mktemp('sb3'))
+
+
 @pytest.fixture
 def ros_node(tmp_path):
     """Start installed ROS executables: ros_node('sct_core', 'sct_engine', '--ros-args', ...).

@@ -39,6 +39,7 @@ def train_steps(env, steps, learning_starts, seed, mode='sequential'):
     algorithm = SAC if mode == 'sequential' else overlapped_class(
         dataclasses.replace(sac, overlap=True, learner=mode))
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
 
     class Clock(BaseCallback):
         """Starts the clock after learn()'s first reset: through the graph that reset also
@@ -51,6 +52,8 @@ def train_steps(env, steps, learning_starts, seed, mode='sequential'):
             return True
 
     model = algorithm('MlpPolicy', env, seed=seed, verbose=0, **sac.sb3_kwargs('sct-shaped'))
+    # No output: SB3's default logger would leave an SB3-<date> folder in the temp directory.
+    model.set_logger(Logger(None, []))
     clock = Clock()
     t_call = time.perf_counter()
     model.learn(total_timesteps=steps, callback=clock)
