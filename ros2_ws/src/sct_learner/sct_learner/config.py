@@ -100,6 +100,12 @@ class SacConfig:
     training process) or 'process' (a learner process of its own, on another core, with a
     copy of the replay buffer kept in step; deterministic on one machine; no demonstrations).
     No effect without overlap."""
+    learner_priority: str = 'idle'
+    """CPU priority of the learner process (learner 'process'): 'idle' (Linux SCHED_IDLE: it
+    trains in the CPU time the robot side leaves and yields a core at once when the sim, the
+    engine or the actor wakes; measured through the graph on 2 cores: overlapped steps/s up
+    from 0.97x to 1.14x of the sequential in-process figure, bench/README.md) or 'normal' (the
+    same priority as the robot side, which then waits for a core behind gradient steps)."""
 
     def hidden(self, condition: str) -> int:
         """Width of the hidden layers for a condition (SCT conditions use the smaller net)."""

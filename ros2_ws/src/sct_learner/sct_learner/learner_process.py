@@ -2,7 +2,8 @@
 SAC update on a copy of the model and of the replay buffer, one training round per request
 from the actor's process over a socket it inherits.
 
-    python -m sct_learner.learner_process FD THREADS SEED    (started by ProcessOverlappedSAC)
+    python -m sct_learner.learner_process FD THREADS SEED PRIORITY   (started by
+                                                        ProcessOverlappedSAC)
 
 Requests and answers are (kind, payload) pairs: ('round', the buffer slots written since the
 last round, the model with the first) -> ('round', actor weights, update count, logged
@@ -13,6 +14,7 @@ traceback) and the process waits for the next request.
 from __future__ import annotations
 
 import io
+import os
 import signal
 import sys
 import traceback
@@ -63,8 +65,23 @@ def serve(conn, threads: int, seed):
         conn.send(reply)
 
 
+def set_priority(priority: str):
+    """'idle': this process runs only in the CPU time no other process wants (Linux
+    SCHED_IDLE; elsewhere the lowest nice value), so the robot side never waits for a core
+    behind a gradient step; 'normal': unchanged."""
+    if priority == 'normal':
+        return
+    if priority != 'idle':
+        raise ValueError(f"priority must be 'idle' or 'normal', got {priority!r}")
+    if hasattr(os, 'SCHED_IDLE'):
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    else:
+        os.nice(19)
+
+
 def main(argv=None):
-    fd, threads, seed = (sys.argv[1:] if argv is None else argv)
+    fd, threads, seed, priority = (sys.argv[1:] if argv is None else argv)
+    set_priority(priority)
     serve(Connection(int(fd)), int(threads), int(seed) if seed else None)
 
 

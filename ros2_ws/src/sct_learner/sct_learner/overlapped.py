@@ -49,6 +49,10 @@ from stable_baselines3 import SAC
 from sct_learner.buffers import LockedReplayBuffer, TrackedReplayBuffer, buffer_slots
 
 
+#: CPU priorities of the learner process (sct_learner.learner_process.set_priority).
+PRIORITIES = ('idle', 'normal')
+
+
 def buffer_lock(buffer):
     """The lock of a LockedReplayBuffer, or a no-op context for any other buffer."""
     return getattr(buffer, 'lock', None) or contextlib.nullcontext()
@@ -177,6 +181,8 @@ class ProcessOverlappedSAC(OverlappedSAC):
     buffer_class = TrackedReplayBuffer
     #: torch threads of the learner process (0: torch's default).
     learner_threads = 1
+    #: CPU priority of the learner process: 'idle' or 'normal' (SacConfig.learner_priority).
+    learner_priority = 'idle'
 
     def __init__(self, *args, **kwargs):
         self._process = None
@@ -187,7 +193,8 @@ class ProcessOverlappedSAC(OverlappedSAC):
 
     def _excluded_save_params(self) -> list[str]:
         return super()._excluded_save_params() + [
-            '_process', '_conn', '_round_out', '_mirrored', 'learner_threads']
+            '_process', '_conn', '_round_out', '_mirrored', 'learner_threads',
+            'learner_priority']
 
     @property
     def acting_policy(self):
@@ -197,13 +204,17 @@ class ProcessOverlappedSAC(OverlappedSAC):
     def _start(self):
         if self._process is not None:
             return
+        if self.learner_priority not in PRIORITIES:
+            raise ValueError(f'learner_priority must be one of {", ".join(PRIORITIES)}, got '
+                             f'{self.learner_priority!r}')
         # A fresh interpreter (never a fork of one with DDS threads), started as a module so
         # that the caller's script is not imported again, as multiprocessing's spawn would.
         ours, theirs = socket.socketpair()
         seed = '' if self.seed is None else str(self.seed)
         self._process = subprocess.Popen(
             [sys.executable, '-m', 'sct_learner.learner_process', str(theirs.fileno()),
-             str(int(self.learner_threads)), seed], pass_fds=(theirs.fileno(),))
+             str(int(self.learner_threads)), seed, self.learner_priority],
+            pass_fds=(theirs.fileno(),))
         theirs.close()
         self._conn = Connection(ours.detach())
 

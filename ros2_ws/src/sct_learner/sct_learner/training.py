@@ -31,8 +31,8 @@ from sct_learner.buffers import MarkedReplayBuffer  # checkpoints may name it he
 from sct_learner.config import SacConfig, TrainConfig, from_mapping
 from sct_sim.env import SctGymEnv
 from sct_learner.episode_log import EpisodeLog, EpisodeRecord
-from sct_learner.overlapped import (OverlappedSAC, ProcessOverlappedSAC, buffer_lock,
-                                   join_learner)
+from sct_learner.overlapped import (PRIORITIES, OverlappedSAC, ProcessOverlappedSAC,
+                                   buffer_lock, join_learner)
 from sct_learner.plots import episodes_to_rate, plot_learning_curves
 from sct_learner.policies import LayerNormSACPolicy
 
@@ -301,6 +301,7 @@ def make_model(env: SctGymEnv, run: Run, resume: bool) -> SAC:
                     **run.sac.sb3_kwargs(run.train.condition))
     if isinstance(model, ProcessOverlappedSAC):
         model.learner_threads = run.sac.torch_threads
+        model.learner_priority = run.sac.learner_priority
     # SB3's own logger set-up writes into a new SB3-<date> folder of the system's temporary
     # directory when TensorBoard is off; a run writes only into its own folder.
     session = len(list((run.dir / 'tensorboard').glob('sac_*'))) + 1 if tb else 0
@@ -315,6 +316,9 @@ def overlapped_class(sac: SacConfig):
     if sac.learner not in classes:
         raise ValueError(f'sac.learner must be one of {", ".join(classes)}, got '
                          f'{sac.learner!r}')
+    if sac.learner_priority not in PRIORITIES:
+        raise ValueError(f'sac.learner_priority must be one of {", ".join(PRIORITIES)}, got '
+                         f'{sac.learner_priority!r}')
     return classes[sac.learner]
 
 

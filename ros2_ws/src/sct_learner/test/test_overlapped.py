@@ -141,11 +141,11 @@ def test_a_failing_training_round_is_raised_in_the_actor():
 
 class WatchedProcess(ProcessOverlappedSAC):
     """Records the learner process's pid and, at each training call, the weights the actor
-    acts with from then on."""
+    acts with from then on and the learner process's scheduling policy."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        self.pids, self.acting_at_call = [], []
+        self.pids, self.acting_at_call, self.schedulers = [], [], []
 
     def _start(self):
         super()._start()
@@ -154,6 +154,7 @@ class WatchedProcess(ProcessOverlappedSAC):
     def train(self, gradient_steps, batch_size=64):
         super().train(gradient_steps, batch_size)
         self.acting_at_call.append(_weights(self.policy.actor))
+        self.schedulers.append(os.sched_getscheduler(self._process.pid))
 
 
 def test_the_learner_process_trains_and_hands_over_after_every_round():
@@ -175,6 +176,20 @@ def test_the_learner_process_trains_and_hands_over_after_every_round():
     assert not _same(_weights(model.critic), critic) and model.log_ent_coef.item() != ent
     assert isinstance(model.replay_buffer, TrackedReplayBuffer)
     assert model.replay_buffer.size() == 200
+    # By default it trains in the CPU time the robot side leaves (it has answered rounds, so
+    # it has set its priority by the last one).
+    assert model.schedulers[-1] == os.SCHED_IDLE
+
+
+def test_the_learner_process_can_run_at_the_robot_sides_priority():
+    model = _model(_env(), cls=WatchedProcess)
+    model.learner_priority = 'normal'
+    model.learn(total_timesteps=64)
+    assert model._n_updates == 3 * 8 and model.schedulers[-1] == os.SCHED_OTHER
+    model.learner_priority = 'realtime'
+    with pytest.raises(ValueError, match="learner_priority must be one of idle, normal, got "
+                                         "'realtime'"):
+        model.learn(total_timesteps=8)
 
 
 def test_the_learner_process_is_deterministic():
@@ -220,6 +235,9 @@ def test_the_learner_is_a_thread_or_a_process_and_nothing_else(tmp_path):
     assert overlapped_class(SacConfig(learner='process')) is ProcessOverlappedSAC
     with pytest.raises(ValueError, match="sac.learner must be one of thread, process, got 'gpu'"):
         overlapped_class(SacConfig(learner='gpu'))
+    with pytest.raises(ValueError, match="sac.learner_priority must be one of idle, normal, "
+                                         "got 'high'"):
+        overlapped_class(SacConfig(learner='process', learner_priority='high'))
     cfg = TrainConfig(episodes=2, run='demo', runs_dir=str(tmp_path), tensorboard=False,
                       progress=False)
     sac = SacConfig(overlap=True, learner='process')
