@@ -103,9 +103,9 @@ class SacConfig:
     learner_priority: str = 'idle'
     """CPU priority of the learner process (learner 'process'): 'idle' (Linux SCHED_IDLE: it
     trains in the CPU time the robot side leaves and yields a core at once when the sim, the
-    engine or the actor wakes; measured through the graph on 2 cores: overlapped steps/s up
-    from 0.97x to 1.14x of the sequential in-process figure, bench/README.md) or 'normal' (the
-    same priority as the robot side, which then waits for a core behind gradient steps)."""
+    engine or the actor wakes; through the graph on 2 cores, two runs back to back: 94.2
+    against 86.9 steps/s, bench/README.md "Graph overhead") or 'normal' (the same priority as
+    the robot side, which then waits for a core behind gradient steps)."""
 
     def hidden(self, condition: str) -> int:
         """Width of the hidden layers for a condition (SCT conditions use the smaller net)."""

@@ -68,11 +68,9 @@ def serve(conn, threads: int, seed):
 def set_priority(priority: str):
     """'idle': this process runs only in the CPU time no other process wants (Linux
     SCHED_IDLE; elsewhere the lowest nice value), so the robot side never waits for a core
-    behind a gradient step; 'normal': unchanged."""
-    if priority == 'normal':
-        return
+    behind a gradient step; 'normal' (ProcessOverlappedSAC checks the value): unchanged."""
     if priority != 'idle':
-        raise ValueError(f"priority must be 'idle' or 'normal', got {priority!r}")
+        return
     if hasattr(os, 'SCHED_IDLE'):
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     else:
