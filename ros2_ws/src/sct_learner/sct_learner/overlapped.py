@@ -53,6 +53,12 @@ from sct_learner.buffers import LockedReplayBuffer, TrackedReplayBuffer, buffer_
 PRIORITIES = ('idle', 'normal')
 
 
+def check_priority(value, key: str = 'learner_priority'):
+    """Raise ValueError naming ``key`` unless ``value`` is one of PRIORITIES."""
+    if value not in PRIORITIES:
+        raise ValueError(f'{key} must be one of {", ".join(PRIORITIES)}, got {value!r}')
+
+
 def buffer_lock(buffer):
     """The lock of a LockedReplayBuffer, or a no-op context for any other buffer."""
     return getattr(buffer, 'lock', None) or contextlib.nullcontext()
@@ -204,9 +210,7 @@ class ProcessOverlappedSAC(OverlappedSAC):
     def _start(self):
         if self._process is not None:
             return
-        if self.learner_priority not in PRIORITIES:
-            raise ValueError(f'learner_priority must be one of {", ".join(PRIORITIES)}, got '
-                             f'{self.learner_priority!r}')
+        check_priority(self.learner_priority)
         # A fresh interpreter (never a fork of one with DDS threads), started as a module so
         # that the caller's script is not imported again, as multiprocessing's spawn would.
         ours, theirs = socket.socketpair()

@@ -31,8 +31,8 @@ from sct_learner.buffers import MarkedReplayBuffer  # checkpoints may name it he
 from sct_learner.config import SacConfig, TrainConfig, from_mapping
 from sct_sim.env import SctGymEnv
 from sct_learner.episode_log import EpisodeLog, EpisodeRecord
-from sct_learner.overlapped import (PRIORITIES, OverlappedSAC, ProcessOverlappedSAC,
-                                   buffer_lock, join_learner)
+from sct_learner.overlapped import (OverlappedSAC, ProcessOverlappedSAC, buffer_lock,
+                                   check_priority, join_learner)
 from sct_learner.plots import episodes_to_rate, plot_learning_curves
 from sct_learner.policies import LayerNormSACPolicy
 
@@ -316,9 +316,7 @@ def overlapped_class(sac: SacConfig):
     if sac.learner not in classes:
         raise ValueError(f'sac.learner must be one of {", ".join(classes)}, got '
                          f'{sac.learner!r}')
-    if sac.learner_priority not in PRIORITIES:
-        raise ValueError(f'sac.learner_priority must be one of {", ".join(PRIORITIES)}, got '
-                         f'{sac.learner_priority!r}')
+    check_priority(sac.learner_priority, 'sac.learner_priority')
     return classes[sac.learner]
 
 
