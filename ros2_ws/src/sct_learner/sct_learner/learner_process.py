@@ -5,11 +5,13 @@ from the actor's process over a socket it inherits.
     python -m sct_learner.learner_process FD THREADS SEED PRIORITY   (started by
                                                         ProcessOverlappedSAC)
 
-Requests and answers are (kind, payload) pairs: ('round', the buffer slots written since the
-last round, the model with the first) -> ('round', actor weights, update count, logged
-figures); ('state', None) -> ('state', the whole model as SB3 saves it); ('stop', None) ends
-it, as does the actor's end of the socket closing.  A failure is answered ('error',
-traceback) and the process waits for the next request.
+Requests and answers are (kind, payload) pairs: ('load', the model as SB3 saves it, without
+its buffer) -> ('load', None), sent when the actor starts, so that loading (about a second)
+runs while the actor collects the steps before learning starts; ('round', the buffer slots
+written since the last round) -> ('round', actor weights as numpy arrays, update count,
+logged figures); ('state', None) -> ('state', the whole model as SB3 saves it); ('stop',
+None) ends it, as does the actor's end of the socket closing.  A failure is answered
+('error', traceback) and the process waits for the next request.
 """
 from __future__ import annotations
 
@@ -43,18 +45,20 @@ def serve(conn, threads: int, seed):
         if kind == 'stop':
             return
         try:
-            if kind == 'round':
-                if 'model' in payload:
-                    model = SAC.load(io.BytesIO(payload['model']), device=payload['device'])
-                    if seed is not None:
-                        set_random_seed(seed)
+            if kind == 'load':
+                model = SAC.load(io.BytesIO(payload['model']), device=payload['device'])
+                if seed is not None:
+                    set_random_seed(seed)
+                reply = ('load', None)
+            elif kind == 'round':
                 apply_slots(model.replay_buffer, payload['buffer'])
                 model._current_progress_remaining = payload['progress']
                 records = model._logger = Records()
                 SAC.train(model, payload['gradient_steps'], payload['batch_size'])
-                actor = io.BytesIO()
-                torch.save(model.actor.state_dict(), actor)
-                reply = ('round', {'actor': actor.getvalue(), 'n_updates': model._n_updates,
+                # Plain arrays: unpickled and copied in a tenth of the time torch.load takes
+                # for the same weights, on the actor's side of the hand-over.
+                actor = {k: v.detach().cpu().numpy() for k, v in model.actor.state_dict().items()}
+                reply = ('round', {'actor': actor, 'n_updates': model._n_updates,
                                    'records': records.items})
             else:  # 'state'
                 state = io.BytesIO()

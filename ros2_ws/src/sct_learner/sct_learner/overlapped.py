@@ -26,9 +26,9 @@ generator, depend on timing.
 learner *process*: a thread shares the interpreter with the actor, and SB3's Python work per
 gradient step holds it, so the thread's rounds mostly take turns with the actor's steps; a
 process trains on the second core while the first steps the robot.  The learner process
-holds the model and a copy of the replay buffer; after each round it sends the actor's
-weights (a few kilobytes), and before each round it receives the buffer slots written since
-the last one.  Its round r sees exactly the transitions up to round r, and it draws from its
+holds the model (sent when it starts, so that it is loaded before learning starts) and a copy
+of the replay buffer; after each round it sends the actor's weights (a few kilobytes, as
+arrays), and before each round it receives the buffer slots written since the last one.  Its round r sees exactly the transitions up to round r, and it draws from its
 own seeded generators, so a run is deterministic on one machine, as the sequential one is.
 """
 from __future__ import annotations
@@ -194,12 +194,13 @@ class ProcessOverlappedSAC(OverlappedSAC):
         self._process = None
         self._conn = None
         self._round_out = False
+        self._loading = False
         self._mirrored = False
         super().__init__(*args, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
         return super()._excluded_save_params() + [
-            '_process', '_conn', '_round_out', '_mirrored', 'learner_threads',
+            '_process', '_conn', '_round_out', '_loading', '_mirrored', 'learner_threads',
             'learner_priority']
 
     @property
@@ -221,11 +222,18 @@ class ProcessOverlappedSAC(OverlappedSAC):
             pass_fds=(theirs.fileno(),))
         theirs.close()
         self._conn = Connection(ours.detach())
+        # The model goes over now: the learner process loads it (about a second) while the
+        # actor collects the steps before learning starts, instead of the actor waiting for
+        # that at the first hand-over.  Until then no gradient step changes the model.
+        model = io.BytesIO()
+        self.save(model)
+        self._ask('load', {'model': model.getvalue(), 'device': str(self.device)})
+        self._loading = True
 
     def _stop(self):
         process, conn = self._process, self._conn
         self._process = self._conn = None
-        self._round_out = self._mirrored = False
+        self._round_out = self._loading = self._mirrored = False
         if process is None:
             return
         with contextlib.suppress(OSError):
@@ -273,6 +281,9 @@ class ProcessOverlappedSAC(OverlappedSAC):
         send this round's transitions and start its gradient steps in the learner process."""
         self._hand_over()
         self._start()
+        if self._loading:
+            self._answer('load')
+            self._loading = False
         buf = self.replay_buffer
         round_ = {'gradient_steps': gradient_steps, 'batch_size': batch_size,
                   'progress': self._current_progress_remaining}
@@ -282,9 +293,6 @@ class ProcessOverlappedSAC(OverlappedSAC):
             buf.take_written()
             round_['buffer'] = buffer_slots(buf, np.arange(buf.buffer_size if buf.full
                                                            else buf.pos))
-            model = io.BytesIO()
-            self.save(model)
-            round_['model'], round_['device'] = model.getvalue(), str(self.device)
             self._mirrored = True
         self._ask('round', round_)
         self._round_out = True
@@ -294,8 +302,8 @@ class ProcessOverlappedSAC(OverlappedSAC):
             return
         done = self._answer('round')
         self._round_out = False
-        self.policy.actor.load_state_dict(torch.load(io.BytesIO(done['actor']),
-                                                     weights_only=True))
+        self.policy.actor.load_state_dict({k: torch.from_numpy(v)
+                                           for k, v in done['actor'].items()})
         self._n_updates = done['n_updates']
         for key, value, exclude in done['records']:
             self._logger.record(key, value, exclude=exclude)
