@@ -1,9 +1,10 @@
 """Graph overhead: SAC training steps per second through the ROS graph vs in process.
 
-Every figure comes from this one invocation on the same machine with the same settings: the
-in-process backend (sim + engine library, no DDS), then the ROS graph (sct_engine and sim as
-separate processes, the learner here talking DDS).  Prints each figure and its ratio to the
-in-process one (goal: graph / in-process >= 0.9 in the sequential, bit-identical mode).
+Every figure comes from this one invocation on the same machine with the same settings: for
+each learner mode the in-process backend (sim + engine library, no DDS) and then, right
+after it, the ROS graph (sct_engine and sim as separate processes, started once and idle
+meanwhile, the learner here talking DDS).  Prints each figure and its ratio to the in-process
+one (goal: graph / in-process >= 0.9 in the sequential, bit-identical mode).
 
     make bench-graph                     # 5000 steps each, learning from step 1000
     python bench/bench_graph.py --steps 1500 --learning-starts 500
@@ -141,24 +142,18 @@ def main():
                 f'{args.modes!r}')
 
     from sct_sim.env import InProcessBackend, SctGymEnv
-    inproc = {}
-    for mode in modes:
-        inproc[mode], start = train_steps(
-            SctGymEnv(InProcessBackend('sct-shaped'), scene_seed=lambda e: e),
-            args.steps, args.learning_starts, args.seed, mode)
-        print(f'in-process, {MODES[mode]}: {inproc[mode]:.1f} steps/s (start-up {start:.1f} s)',
-              flush=True)
-
     import rclpy
     from sct_learner.bringup import Console, Graph, wait_ready
     from sct_learner.graph import GraphOptions, graph_nodes, ready_conditions
     from sct_learner.graph_backend import GraphBackend
     # The training graph's engine and sim (lock-step, no recorder); their logs go to files,
-    # warnings and errors to this console.
+    # warnings and errors to this console.  They wait, idle, while the in-process figures are
+    # measured: each mode is measured in process and then through the graph, back to back, so
+    # that the machine's drift over the minutes of a run stays out of the ratio.
     opts = GraphOptions(run='bench-graph', record=False)
     logs = pathlib.Path(args.logs)
     graph = Graph(sink=Console(logs))
-    over_graph = {}
+    inproc, over_graph = {}, {}
     summary = None
     try:
         children = [graph.start_node(spec) for spec in graph_nodes(opts)[:-1]]
@@ -166,6 +161,11 @@ def main():
         rclpy.init()
         first_episode = 1
         for mode in modes:
+            inproc[mode], start = train_steps(
+                SctGymEnv(InProcessBackend('sct-shaped'), scene_seed=lambda e: e),
+                args.steps, args.learning_starts, args.seed, mode)
+            print(f'in-process, {MODES[mode]}: {inproc[mode]:.1f} steps/s (start-up '
+                  f'{start:.1f} s)', flush=True)
             node = rclpy.create_node(f'bench_graph_learner_{mode}')
             # No recorder runs here (record=False): the backend is told so instead of looking
             # for one for GraphBackend.RECORDER_DISCOVERY seconds at the start of the timing.
