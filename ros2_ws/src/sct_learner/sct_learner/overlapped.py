@@ -263,7 +263,8 @@ class ProcessOverlappedSAC(OverlappedSAC):
                 raise self._died(f'during the {kind} request')
         if got == 'error':
             self._stop()
-            raise RuntimeError(f'a training round of the learner process failed:\n{payload}')
+            what = 'loading the model' if kind == 'load' else f'a {kind} request'
+            raise RuntimeError(f'{what} in the learner process failed:\n{payload}')
         assert got == kind, (got, kind)
         return payload
 

@@ -192,6 +192,22 @@ def test_the_learner_process_can_run_at_the_robot_sides_priority():
         model.learn(total_timesteps=8)
 
 
+def test_the_learner_process_loads_the_model_before_the_first_round():
+    model = _model(_env(), cls=ProcessOverlappedSAC)
+    model._start()
+    try:
+        # Sent when the process starts: loaded (and answered) before any round is asked for.
+        assert model._loading and model._answer('load') is None
+    finally:
+        model._stop()
+    # A model the learner process cannot load fails the first round, with its traceback.
+    model.save = lambda f: f.write(b'not a model')
+    with pytest.raises(RuntimeError, match='loading the model in the learner process failed') \
+            as info:
+        model.learn(total_timesteps=60)
+    assert 'Traceback' in str(info.value) and model._process is None
+
+
 def test_the_learner_process_is_deterministic():
     """Round r sees exactly the transitions up to round r, and the learner draws from its
     own seeded generators: the same seed gives the same run."""
