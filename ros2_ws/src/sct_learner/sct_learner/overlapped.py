@@ -28,8 +28,9 @@ gradient step holds it, so the thread's rounds mostly take turns with the actor'
 process trains on the second core while the first steps the robot.  The learner process
 holds the model (sent when it starts, so that it is loaded before learning starts) and a copy
 of the replay buffer; after each round it sends the actor's weights (a few kilobytes, as
-arrays), and before each round it receives the buffer slots written since the last one.  Its round r sees exactly the transitions up to round r, and it draws from its
-own seeded generators, so a run is deterministic on one machine, as the sequential one is.
+arrays), and before each round it receives the buffer slots written since the last one.  Its
+round r sees exactly the transitions up to round r, and it draws from its own seeded
+generators, so a run is deterministic on one machine, as the sequential one is.
 """
 from __future__ import annotations
 
