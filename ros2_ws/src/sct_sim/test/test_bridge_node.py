@@ -241,7 +241,11 @@ def test_watchdog_holds_after_targets_stop(graph):
     assert last_move <= watchdog + period + margin, f'still moving {last_move:.3f} s after'
     held = after[-1][1]
     assert np.linalg.norm(held.translation - goal.translation) > 0.05  # stopped short of it
-    assert int(probe.counts().get('watchdog_holds', 0)) == 1
+    # Diagnostics go out at 2 Hz: on a loaded machine the last one received can still be one
+    # from before the hold, so wait for the first that counts it (then it counts exactly one).
+    wait_for(lambda: int(probe.counts().get('watchdog_holds', 0)) >= 1, 5,
+             what='diagnostics counting the watchdog hold')
+    assert int(probe.counts()['watchdog_holds']) == 1
     # The robot itself comes to rest near the held pose.
     wait_for(lambda: np.linalg.norm(probe.tool().translation - held.translation) < 0.01, 5,
              what='the arm settling at the held pose')
