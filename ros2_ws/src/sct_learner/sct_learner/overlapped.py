@@ -195,18 +195,23 @@ class ProcessOverlappedSAC(OverlappedSAC):
         self._process = None
         self._conn = None
         self._round_out = False
-        self._loading = False
         self._mirrored = False
         super().__init__(*args, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
         return super()._excluded_save_params() + [
-            '_process', '_conn', '_round_out', '_loading', '_mirrored', 'learner_threads',
+            '_process', '_conn', '_round_out', '_mirrored', 'learner_threads',
             'learner_priority']
 
     @property
     def acting_policy(self):
         return self.policy
+
+    @property
+    def _loading(self):
+        """Whether the answer to the model sent at the start is still to be read: a running
+        learner process whose buffer is not mirrored yet has had no round."""
+        return self._process is not None and not self._mirrored
 
     # -- the learner process ------------------------------------------------------------
     def _start(self):
@@ -229,12 +234,11 @@ class ProcessOverlappedSAC(OverlappedSAC):
         model = io.BytesIO()
         self.save(model)
         self._ask('load', {'model': model.getvalue(), 'device': str(self.device)})
-        self._loading = True
 
     def _stop(self):
         process, conn = self._process, self._conn
         self._process = self._conn = None
-        self._round_out = self._loading = self._mirrored = False
+        self._round_out = self._mirrored = False
         if process is None:
             return
         with contextlib.suppress(OSError):
@@ -285,7 +289,6 @@ class ProcessOverlappedSAC(OverlappedSAC):
         self._start()
         if self._loading:
             self._answer('load')
-            self._loading = False
         buf = self.replay_buffer
         round_ = {'gradient_steps': gradient_steps, 'batch_size': batch_size,
                   'progress': self._current_progress_remaining}
