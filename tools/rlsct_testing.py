@@ -48,6 +48,33 @@ class NodeProcess:
         return self.proc.returncode
 
 
+class Spinner:
+    """Spins an rclpy executor in a thread until stop(); stop() joins the thread first.
+
+    Shutting an executor down, destroying its nodes or its context while its thread still
+    waits inside spin() races with that wait; the thread here spins in short slices, checks
+    a stop flag between them, and stop() tears down only after it has returned.
+    """
+
+    def __init__(self, executor, slice_s=0.05):
+        self.executor = executor
+        self._slice = slice_s
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True, name='test-spinner')
+        self.thread.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=self._slice)
+
+    def stop(self, timeout=10.0):
+        self._stop.set()
+        self.thread.join(timeout)
+        if self.thread.is_alive():
+            raise AssertionError(f'the test executor still spins {timeout} s after stop()')
+        self.executor.shutdown()
+
+
 def executable(package, name):
     """Path of an installed executable, found where `ros2 run` looks: <prefix>/lib/<pkg>/<exe>."""
     path = INSTALL / package / 'lib' / package / name

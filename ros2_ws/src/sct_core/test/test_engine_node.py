@@ -25,7 +25,7 @@ if __name__ != '__main__':
     from geometry_msgs.msg import PoseStamped
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rlsct_testing import NodeProcess, executable, wait_for
+    from rlsct_testing import NodeProcess, Spinner, executable, wait_for
     from sct_msgs.msg import EpisodeOutcome, RobotState, SctAction, SctStatus
     from sct_msgs.srv import ResetEpisode
 
@@ -54,8 +54,7 @@ class Learner:
         self.reset_client = self.node.create_client(ResetEpisode, '/sct/reset_episode')
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
 
     def _on_status(self, msg):
         with self.lock:
@@ -89,7 +88,7 @@ class Learner:
         return found[0]
 
     def close(self):
-        self.executor.shutdown()
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
 

@@ -13,7 +13,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rlsct_testing import Terminal, executable, wait_for
+from rlsct_testing import Spinner, Terminal, executable, wait_for
 from sct_msgs.msg import EpisodeOutcome, SctAction, SctStatus
 from sct_msgs.srv import ResetEpisode
 
@@ -35,8 +35,7 @@ class EngineStandIn:
         self.node.create_service(ResetEpisode, '/sct/reset_episode', self._on_reset)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
 
     def _on_reset(self, request, response):
         response.success = True
@@ -53,7 +52,7 @@ class EngineStandIn:
         self.status_pub.publish(status)
 
     def close(self):
-        self.executor.shutdown()
+        self.spinner.stop()
         self.node.destroy_node()
 
 

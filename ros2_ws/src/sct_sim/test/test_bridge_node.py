@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rlsct_testing import NodeProcess, executable, wait_for
+from rlsct_testing import NodeProcess, Spinner, executable, wait_for
 from sct_msgs.msg import RobotState
 from sct_msgs.srv import ResetRobot
 from std_srvs.srv import Trigger
@@ -73,8 +73,7 @@ class Probe:
         self.reset = n.create_client(ResetRobot, '/robot/reset')
         self.executor = MultiThreadedExecutor(num_threads=2)
         self.executor.add_node(n)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
 
     def _on_forward(self, msg):
         stamp = msg.header.stamp.sec * 1e9 + msg.header.stamp.nanosec
@@ -123,10 +122,9 @@ class Probe:
         return pose_to_se3(self.last_state().tool_pose)
 
     def close(self):
-        self.executor.shutdown()
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.shutdown()
-        self.thread.join(5)
 
 
 @pytest.fixture

@@ -85,7 +85,7 @@ def test_sim_node_publishes_the_scene_in_the_base_frame(ros_node):
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rlsct_testing import call_service, wait_for
+    from rlsct_testing import Spinner, call_service, wait_for
     from sct_core.ros_conversions import pose_to_se3, se3_to_pose
     from sct_msgs.msg import SctStatus
     from sct_msgs.srv import ResetRobot
@@ -107,8 +107,7 @@ def test_sim_node_publishes_the_scene_in_the_base_frame(ros_node):
     client = node.create_client(ResetRobot, '/robot/reset')
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    spin = threading.Thread(target=executor.spin, daemon=True)
-    spin.start()
+    spinner = Spinner(executor)
     try:
         assert client.wait_for_service(timeout_sec=30)
         wait_for(lambda: target_pub.get_subscription_count() and
@@ -127,7 +126,7 @@ def test_sim_node_publishes_the_scene_in_the_base_frame(ros_node):
         target_pub.publish(target)
         wait_for(lambda: len(arrays) >= 2, 10, what='markers after a step')
     finally:
-        executor.shutdown()
+        spinner.stop()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
     first, last = arrays[0], arrays[-1]

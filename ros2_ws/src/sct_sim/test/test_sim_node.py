@@ -18,7 +18,7 @@ from sct_core.ros_conversions import pose_to_se3, se3_to_pose
 from sct_msgs.msg import EpisodeOutcome, RobotState
 from sct_msgs.srv import ResetRobot
 
-from rlsct_testing import call_service, executable, wait_for
+from rlsct_testing import Spinner, call_service, executable, wait_for
 from sct_sim.pouring import PouringSim
 
 pytestmark = pytest.mark.ros
@@ -45,8 +45,7 @@ class Probe:
         self.reset_client = n.create_client(ResetRobot, '/robot/reset')
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
         self.stamp = 1000
 
     def _keep(self, store):
@@ -82,7 +81,7 @@ class Probe:
         return find()
 
     def close(self):
-        self.executor.shutdown()
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
 
