@@ -10,8 +10,13 @@ For every pour position it runs several scenes and prints the outcomes, the tip-
 distance j of the pour position (Eq. 7-8 switch to their pouring branch at j <= near_distance)
 and the sums of the tilt and near-bonus terms of Eq. 6-8 over the pour.
 
+With `--noise SD` every input gets Gaussian noise of that standard deviation from the move
+onto the pour position on (a stochastic policy's exploration at the spot), and
+`--template-param linear_step=M` sets the twist's translation per step at full input.
+
     python bench/baseline_pours.py --seeds 8 --out bench/results/baseline_pours
     python bench/baseline_pours.py --reward-param near_distance=0.04
+    python bench/baseline_pours.py --noise 0.2 --template-param linear_step=0.01
 """
 from __future__ import annotations
 
@@ -37,6 +42,12 @@ def parse_args(argv):
                    help='angular input while pouring (1 = the twist full rate, 6 deg per step)')
     p.add_argument('--reward-param', action='append', default=[], metavar='KEY=VALUE',
                    help="override of RL-Shaped's reward parameters")
+    p.add_argument('--template-param', action='append', default=[], metavar='KEY=VALUE',
+                   help="override of the twist template's parameters (linear_step, ...)")
+    p.add_argument('--noise', type=float, default=0.0,
+                   help='standard deviation of Gaussian noise on every input from the move '
+                        'onto the pour position on (inputs clipped to [-1, 1])')
+    p.add_argument('--noise-seed', type=int, default=1)
     p.add_argument('--out', default='', help='folder for pours.json')
     return p.parse_args(argv)
 
@@ -45,7 +56,7 @@ def tilt_deg(tool, mug) -> float:
     return math.degrees(math.acos(float(np.clip(mug.actInv(tool).rotation[2, 2], -1.0, 1.0))))
 
 
-def pour(backend, seed, h, r, rate):
+def pour(backend, seed, h, r, rate, linear_step=0.025, noise=0.0, rng=None):
     """One scripted episode; returns (outcome, detail, tilt-term sum, bonus sum in the pour)."""
     backend.reset(0, seed)
     tool, scene = backend.measured()
@@ -64,7 +75,7 @@ def pour(backend, seed, h, r, rate):
         tool, scene = backend.measured()
         goal = {'lift': high, 'tilt': high, 'down': above, 'in': spot, 'pour': spot}[phase]
         a = np.zeros(6)
-        a[:3] = np.clip((goal - tool.translation) / 0.025, -1.0, 1.0)
+        a[:3] = np.clip((goal - tool.translation) / linear_step, -1.0, 1.0)
         gap = np.linalg.norm(goal - tool.translation)
         if phase == 'lift' and gap < 0.005:
             phase = 'tilt'
@@ -78,6 +89,8 @@ def pour(backend, seed, h, r, rate):
             phase = 'pour'
         elif phase == 'pour':
             a[3:] = axis * rate
+        if noise and phase in ('in', 'pour'):
+            a = np.clip(a + rng.normal(0.0, noise, 6), -1.0, 1.0)
         t = backend.step(0, k, a)
         if phase == 'pour':
             tilt_sum += t.reward_terms.get('tilt', 0.0)
@@ -93,11 +106,16 @@ def main(argv=None):
 
     args = parse_args(sys.argv[1:] if argv is None else argv)
     overrides = key_values_or_exit(args.reward_param, '--reward-param')
-    backend = InProcessBackend('shaped', reward_overrides=overrides or None)
+    template = key_values_or_exit(args.template_param, '--template-param')
+    backend = InProcessBackend('shaped', reward_overrides=overrides or None,
+                               template_parameters=template or None)
     near = backend.engine.reward.params.near_distance
+    linear_step = float(backend.engine.template.parameters['linear_step'])
+    rng = np.random.default_rng(args.noise_seed)
     heights = [float(v) for v in args.heights.split(',')]
     radii = [float(v) for v in args.radii.split(',')]
-    print(f"RL-Shaped's reward: near_distance {near} m; {args.seeds} scenes per pour position")
+    print(f"RL-Shaped's reward: near_distance {near} m; twist {linear_step} m per step; input "
+          f"noise {args.noise}; {args.seeds} scenes per pour position")
     print('| height (m) | from axis (m) | j (m) | success | spill | collision | other | '
           'tilt term in the pour (mean) | near bonus in the pour (mean) |')
     print('|---|---|---|---|---|---|---|---|---|')
@@ -106,7 +124,8 @@ def main(argv=None):
         outcomes = collections.Counter()
         tilts, bonuses = [], []
         for seed in range(args.first_seed, args.first_seed + args.seeds):
-            outcome, detail, tilt, bonus = pour(backend, seed, h, r, args.rate)
+            outcome, detail, tilt, bonus = pour(backend, seed, h, r, args.rate, linear_step,
+                                                args.noise, rng)
             outcomes[outcome] += 1
             tilts.append(tilt)
             bonuses.append(bonus)
@@ -122,6 +141,7 @@ def main(argv=None):
         out.mkdir(parents=True, exist_ok=True)
         (out / 'pours.json').write_text(json.dumps(
             {'near_distance': near, 'rate': args.rate, 'reward_parameters': overrides,
+             'template_parameters': template, 'linear_step': linear_step, 'noise': args.noise,
              'rows': rows}, indent=1))
     return 0
 
