@@ -21,7 +21,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rlsct_testing import executable, wait_for
+from rlsct_testing import Spinner, executable, wait_for
 from sct_msgs.msg import EpisodeOutcome, SctStatus
 
 pytestmark = pytest.mark.ros
@@ -47,8 +47,7 @@ class Person:
         self.pub = self.node.create_publisher(EpisodeOutcome, '/sct/episode_outcome', qos)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
 
     def _on_status(self, msg):
         if msg.terminated or msg.truncated:
@@ -60,7 +59,7 @@ class Person:
                                         source='operator', note='test', steps=steps))
 
     def close(self):
-        self.executor.shutdown()
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
 

@@ -2,14 +2,13 @@
 recorded into a bag by `bringup --record-demos` and loaded by `train --demos`, and an
 intervention in the middle of a training episode, all through the real graph."""
 import json
-import threading
 
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rlsct_testing import Terminal, executable, finish, start_bringup, wait_for
+from rlsct_testing import Spinner, Terminal, executable, finish, start_bringup, wait_for
 from sct_msgs.msg import SctAction
 from sensor_msgs.msg import Joy
 from std_msgs.msg import Bool
@@ -38,8 +37,7 @@ class Listener:
         self.joy = self.node.create_publisher(Joy, '/joy', QOS)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
 
     def latest(self):
         return list(self.commands[-1].action) if self.commands else None
@@ -49,7 +47,7 @@ class Listener:
                  timeout, what=f'teleop command {value}, last {self.latest()}')
 
     def close(self):
-        self.executor.shutdown()
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.shutdown()
 

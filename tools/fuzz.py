@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from rlsct_testing import NodeProcess, executable, wait_for  # noqa: E402
+from rlsct_testing import NodeProcess, Spinner, executable, wait_for  # noqa: E402
 
 TOL_M = 1e-6      # targets travel as float64 positions and normalised quaternions
 TOL_RAD = 1e-6
@@ -135,8 +135,7 @@ class EngineProbe:
         self.reset_client = self.node.create_client(ResetEpisode, '/sct/reset_episode')
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = Spinner(self.executor)
 
     def _on_target(self, msg):
         from sct_core.ros_conversions import pose_to_se3
@@ -173,10 +172,9 @@ class EngineProbe:
                                         action=[float(v) for v in values]))
 
     def close(self):
-        self.executor.shutdown()
+        self.spinner.stop()
         self.node.destroy_node()
         self.rclpy.shutdown(context=self.ctx)
-        self.thread.join(5)
 
 
 def fuzz_engine(episodes: int, seed: int, log_dir: str, report, progress_every=100) -> dict:
@@ -348,8 +346,7 @@ def fuzz_bridge(n_targets: int, seed: int, log_dir: str, report) -> dict:
     pub = node.create_publisher(PoseStamped, '/robot/target_pose', qos)
     executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
+    spinner = Spinner(executor)
     rng = np.random.default_rng(seed)
     totals = {'targets': 0, 'commands': 0, 'violations': []}
     specials = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e200, 0.0]
@@ -394,10 +391,9 @@ def fuzz_bridge(n_targets: int, seed: int, log_dir: str, report) -> dict:
     finally:
         with lock:
             commands = list(seen['commands'])
-        executor.shutdown()
+        spinner.stop()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
-        thread.join(5)
         for p in procs:
             code = p.stop()
             if code != 0:
