@@ -64,7 +64,7 @@ class Spinner:
         self.thread.start()
 
     def _run(self):
-        while not self._stop.is_set():
+        while not self._stop.is_set() and self.executor.context.ok():
             self.executor.spin_once(timeout_sec=self._slice)
 
     def stop(self, timeout=10.0):
