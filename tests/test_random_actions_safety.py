@@ -6,6 +6,9 @@ The SCT keeps the thermos off the table and the mug; the robot side's clearance 
 them.  Random actions push the thermos down next to and over the mug and swing the wrist over
 the rim, which is where the arm used to touch them.
 """
+import multiprocessing
+import os
+
 import numpy as np
 import pytest
 
@@ -40,14 +43,23 @@ def run_seed(seed, steps):
     return episodes, taken, acted, collisions
 
 
-# 20,000 simulated steps take minutes even on an idle 2-core machine; the suite's 300 s per
-# test leaves no room for a machine busy with other work.
+def _run_seed_args(args):
+    return run_seed(*args)
+
+
+# 20,000 simulated steps take minutes even on an idle 2-core machine (the seeds run in
+# parallel, one process per core); the suite's 300 s per test leaves no room for a machine
+# busy with other work.
 @pytest.mark.timeout(900)
 def test_random_actions_through_the_sct_never_collide():
     episodes = steps = acted = 0
     collisions = []
-    for seed in SEEDS:
-        e, s, a, c = run_seed(seed, STEPS_PER_SEED)
+    # Forked workers: the function lives in this test module, which spawned workers could not
+    # import; they only step the in-process sim (no ROS, no torch).
+    workers = min(len(SEEDS), os.cpu_count() or 1)
+    with multiprocessing.get_context('fork').Pool(workers) as pool:
+        results = pool.map(_run_seed_args, [(seed, STEPS_PER_SEED) for seed in SEEDS])
+    for e, s, a, c in results:
         episodes, steps, acted, collisions = episodes + e, steps + s, acted + a, collisions + c
     assert steps >= 20_000
     # The actions do bring the arm to the obstacles: the filter had to act.
