@@ -43,10 +43,6 @@ def run_seed(seed, steps):
     return episodes, taken, acted, collisions
 
 
-def _run_seed_args(args):
-    return run_seed(*args)
-
-
 # 20,000 simulated steps take minutes even on an idle 2-core machine (the seeds run in
 # parallel, one process per core); the suite's 300 s per test leaves no room for a machine
 # busy with other work.
@@ -58,7 +54,7 @@ def test_random_actions_through_the_sct_never_collide():
     # import; they only step the in-process sim (no ROS, no torch).
     workers = min(len(SEEDS), os.cpu_count() or 1)
     with multiprocessing.get_context('fork').Pool(workers) as pool:
-        results = pool.map(_run_seed_args, [(seed, STEPS_PER_SEED) for seed in SEEDS])
+        results = pool.starmap(run_seed, [(seed, STEPS_PER_SEED) for seed in SEEDS])
     for e, s, a, c in results:
         episodes, steps, acted, collisions = episodes + e, steps + s, acted + a, collisions + c
     assert steps >= 20_000
