@@ -104,6 +104,8 @@ import dataclasses
 import enum
 import math
 
+import numpy as np
+
 from .geometry import distance3, parse_axis, rpy_in_frame, wrap_angle
 
 CONDITIONS = ('sct-shaped', 'sct-sparse', 'shaped', 'sparse')
@@ -302,6 +304,10 @@ class ShapedParams(TerminalParams):
     """Pouring angle (deg) up to which tilting is paid between near_distance and
     tilt_distance (the pouring template's approach_tilt_deg; moved fast, the balls can leave
     below it)."""
+    target_offset: tuple = (0.0, 0.0, 0.0)
+    """Point that j is measured to, in the target frame (m): (0, 0, 0) is the mug tip itself,
+    Eq. 7's j; (0, 0, h) a point h over the centre of the rim (an option, see "RL-Shaped's
+    mug tip over the rim" above)."""
 
 
 @dataclasses.dataclass
@@ -370,10 +376,16 @@ class ShapedReward(Reward):
     def __init__(self, params, target_frame='mug_tip'):
         super().__init__(params, target_frame)
         parse_axis(params.pour_axis)
+        offset = tuple(params.target_offset)
+        if len(offset) != 3:
+            raise ValueError(f'reward parameter target_offset: expected 3 values (x, y, z in '
+                             f'm), got {params.target_offset!r}')
+        self._offset = np.array(offset) if any(offset) else None
 
     def terms(self, action, d_prev, d_now, state_changed, outcome, prev_pose, pose, scene):
         frame = scene.pose(self.target_frame)
-        c = scene.position(self.target_frame)
+        c = (frame.act(self._offset).tolist() if self._offset is not None
+             else scene.position(self.target_frame))
         j_prev = distance3(prev_pose.translation.tolist(), c)
         j_now = distance3(pose.translation.tolist(), c)
         dist, bonus, tilt = shaped_terms(j_prev, j_now, rpy_in_frame(frame, prev_pose),
@@ -409,7 +421,8 @@ def _apply(params, overrides, condition):
                     raise TypeError
             elif isinstance(default, tuple):
                 v = tuple(float(x) for x in value)
-                if not all(math.isfinite(x) and x >= 0.0 for x in v):
+                signed = key == 'target_offset'
+                if not all(math.isfinite(x) and (signed or x >= 0.0) for x in v):
                     raise TypeError
             else:
                 if not isinstance(value, str):

@@ -168,6 +168,31 @@ def test_shaped_reward_from_poses_uses_rpy_in_the_mug_tip_frame():
     assert t['terminal'] == -20.0
 
 
+
+
+def test_shaped_target_offset_measures_j_to_a_point_over_the_rim_in_the_mug_frame():
+    mug = pose((0.6, 0.1, 0.1), rpy=(0.0, 0.0, 0.7))
+    sc = Scene({'mug_tip': mug})
+    # 12 cm and then 5 cm over the rim centre, upright: j 0.065 -> 0.005 to a point 5.5 cm up.
+    prev, now = mug * pose((0.0, 0.0, 0.12)), mug * pose((0.0, 0.0, 0.05))
+    r = make_reward('shaped', {'target_offset': [0.0, 0.0, 0.055], 'near_distance': 0.04})
+    t = dict(zip(r.names, r.terms((0.0,) * 6, None, None, False, Outcome.NONE, prev, now, sc)))
+    assert t == pytest.approx({'distance': 15 * 0.06, 'near_bonus': 0.2, 'tilt': 0.0,
+                               'terminal': 0.0})
+    # The offset is in the mug tip frame: sideways along the yawed mug's x, j stays 0.
+    off = make_reward('shaped', {'target_offset': [0.03, 0.0, 0.0]})
+    side = mug * pose((0.03, 0.0, 0.0))
+    t = dict(zip(off.names, off.terms((0.0,) * 6, None, None, False, Outcome.NONE, side, side,
+                                      sc)))
+    assert t['distance'] == 0.0 and t['near_bonus'] == 0.2
+    # The default measures to the mug tip itself (Eq. 7): 0.12 -> 0.05, not in the 0.04 ball.
+    t = dict(zip(r.names, make_reward('shaped', {'near_distance': 0.04}).terms(
+        (0.0,) * 6, None, None, False, Outcome.NONE, prev, now, sc)))
+    assert t['distance'] == pytest.approx(15 * 0.07) and t['near_bonus'] == 0.0
+    with pytest.raises(ValueError, match='target_offset'):
+        make_reward('shaped', {'target_offset': [0.0, 0.055]})
+    with pytest.raises(ValueError, match='target_offset'):
+        make_reward('shaped', {'target_offset': [0.0, 0.0, float('nan')]})
 # ------------------------------------------------------------------ the distance term at a
 # state change: measured with the function of the state the step ended in
 
