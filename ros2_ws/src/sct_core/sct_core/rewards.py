@@ -74,6 +74,18 @@ everywhere.  It stays an option, off by default: it did not make RL-Shaped learn
 and 1, 1,250 episodes each: one success; with a spill penalty of -20 as well, none;
 bench/README.md, "Fig. 5").
 
+RL-Shaped's mug tip over the rim
+--------------------------------
+Eq. 7's j is the distance from the thermos tip to the mug tip.  Around the rim centre the
+pouring branch's 4 cm cannot be reached (above), and the distance term pulls the tip towards
+a point that the tilted thermos reaches only through the rim.  ``make_reward('shaped',
+{'target_offset': [0, 0, 0.055], 'near_distance': 0.04})`` measures j to the point 5.5 cm
+over the rim centre instead (the pouring template's pour_ceiling, the highest point its pours
+leave from), with the paper's 0.04 m around it: the ball of the pouring branch then holds the
+spots where pours succeed (scripted twist pours from 5 cm over the rim on the axis and 2.7 cm
+beside it) and none that is inside the mug.  An option, off by default (bench/README.md,
+"Fig. 5").
+
 RL-Shaped's collision penalty
 -----------------------------
 Table I lists a penalty for collision in every phase of the RL reward function, but Eq. 9 as
