@@ -26,7 +26,7 @@ import dataclasses
 import math
 from typing import Optional, Sequence
 
-from sct_sim.scene import BALL_RADIUS, MUG_SHAPE
+from sct_sim.scene import BALL_RADIUS, MUG_OUTER_RADIUS, MUG_SHAPE
 
 #: Fates of a ball, in the order a report lists them.
 IN_MUG = 'in the mug'
@@ -38,9 +38,8 @@ PAST_MUG = 'fell past the mug'
 IN_AIR = 'in the air'
 FATES = (IN_MUG, IN_THERMOS, BOUNCED_OUT, KNOCKED_OUT, HIT_RIM, PAST_MUG, IN_AIR)
 
-#: Outer radius of the mug wall (m); a ball centre crossing the rim plane between the bore
-#: radius less a ball radius and this plus a ball radius lands on the rim.
-MUG_OUTER_RADIUS = 0.041
+# MUG_OUTER_RADIUS (sct_sim.scene): a ball centre crossing the rim plane between the bore
+# radius less a ball radius and the outer radius plus a ball radius lands on the rim.
 
 
 @dataclasses.dataclass

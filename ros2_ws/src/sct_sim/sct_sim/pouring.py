@@ -67,6 +67,11 @@ class SimParams:
     pouring_scene.xml).  For studies of how the contact model decides spills."""
     thermos_friction: float | None = None
     """Sliding friction between a ball and the thermos; None keeps the model's (0.3)."""
+    mug_scale: float = 1.0
+    """The mug widened by this factor about its axis (sct_sim.scene.scale_mug: the bore, the
+    bottom, the handle's place; heights stay); 1 is the scene's 70 mm bore.  For studies of
+    how the mug's width decides pours; the pouring template's mug numbers (mug_radius,
+    pour_offset, ...) do not follow it."""
     events: EventParams = field(default_factory=EventParams)
     """Thresholds of the success and spill detection."""
     controller: ControllerParams = field(default_factory=ControllerParams)
@@ -104,6 +109,9 @@ class SimParams:
         for name in ('mug_yaw_range', 'start_yaw_range', 'settle_time'):
             if not getattr(self, name) >= 0:
                 raise ValueError(f'{name} must be >= 0, got {getattr(self, name)}')
+        if not (np.isfinite(self.mug_scale) and 0.6 <= self.mug_scale <= 3.0):
+            raise ValueError(f'mug_scale must be in [0.6, 3] (the balls fit the bore, the mug '
+                             f'the table), got {self.mug_scale!r}')
         for name in ('mug_friction', 'thermos_friction'):
             value = getattr(self, name)
             if value is not None and not (np.isfinite(value) and value > 0):
@@ -201,6 +209,7 @@ class PouringSim:
         self.rng = rng if rng is not None else np.random.default_rng()
         spec = scene_mod.build_spec()
         spec.option.timestep = self.params.timestep
+        scene_mod.scale_mug(spec, self.params.mug_scale)
         self.model = spec.compile()
         self.index = scene_mod.SceneIndex(self.model)
         self._set_ball_friction()
@@ -220,8 +229,10 @@ class PouringSim:
         self.controller = CartesianController(self.kinematics, ix.kp, ix.kv, ix.ctrl_range,
                                               ctrl_params, clearance=self.clearance)
         self._clearance_step = ClearanceReport()
-        self.monitor = EventMonitor(self.model, ix, self.params.events)
-        self.tracer = PourTracer(scene_mod.BALL_BODIES)
+        bore = scene_mod.mug_shape(self.params.mug_scale)
+        self.monitor = EventMonitor(self.model, ix, self.params.events, mug=bore)
+        self.tracer = PourTracer(scene_mod.BALL_BODIES, bore_radius=bore.inner_radius,
+                                 outer_radius=scene_mod.MUG_OUTER_RADIUS * self.params.mug_scale)
         self._mug_tip_local = pin.SE3(
             _rot_from_quat(self.model.site_quat[ix.mug_tip]), self.model.site_pos[ix.mug_tip].copy())
         self._tick_dt = 1.0 / self.params.control_rate

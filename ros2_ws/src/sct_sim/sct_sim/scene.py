@@ -61,8 +61,14 @@ THERMOS_LENGTH = 0.150
 #: Half-width of the thermos's wall boxes along the ring (m): their outer corners lie
 #: hypot(THERMOS_OUTER_RADIUS, THERMOS_WALL_HALF_WIDTH) = 37.66 mm from the axis.
 THERMOS_WALL_HALF_WIDTH = 0.007
+#: Radius of the centre of the mug's wall boxes, their half thickness and the mug's outer
+#: radius (its bottom cylinder) in pouring_scene.xml (m).
+MUG_WALL_RADIUS = 0.038
+MUG_WALL_HALF_THICKNESS = 0.003
+MUG_OUTER_RADIUS = 0.041
 #: Bore of the mug (pouring_scene.xml): 70 mm, floor at 10 mm, rim at 95 mm.
-MUG_SHAPE = ContainerShape(inner_radius=0.035, bottom=0.010, height=0.095)
+MUG_SHAPE = ContainerShape(inner_radius=MUG_WALL_RADIUS - MUG_WALL_HALF_THICKNESS,
+                           bottom=0.010, height=0.095)
 #: Radius of a ball (m).
 BALL_RADIUS = 0.020
 
@@ -75,6 +81,31 @@ def build_spec() -> 'mujoco.MjSpec':
     tool = mujoco.MjSpec.from_file(str(TOOL_XML))
     spec.site(FLANGE_SITE).attach_body(tool.body('mount'), TOOL_PREFIX, '')
     return spec
+
+
+def mug_shape(scale: float = 1.0) -> ContainerShape:
+    """The bore of the mug widened by `scale` about its axis (scale_mug)."""
+    return ContainerShape(inner_radius=MUG_WALL_RADIUS * scale - MUG_WALL_HALF_THICKNESS,
+                          bottom=MUG_SHAPE.bottom, height=MUG_SHAPE.height)
+
+
+def scale_mug(spec: 'mujoco.MjSpec', scale: float) -> None:
+    """Widen (scale > 1) or narrow the mug of `spec` about its axis: the ring of wall boxes
+    moves out and each box widens along the ring (so the ring stays closed), the bottom
+    widens, the handle moves out with the wall; heights and wall thickness stay.  For studies
+    of how the mug's width decides pours; 1 leaves the scene as it is."""
+    import mujoco
+
+    if scale == 1.0:
+        return
+    for g in spec.body(MUG_BODY).geoms:
+        if g.type == mujoco.mjtGeom.mjGEOM_CYLINDER:        # the bottom
+            g.size = [g.size[0] * scale, g.size[1], g.size[2]]
+        elif g.frame is not None:                            # a wall box of the ring
+            g.pos = [g.pos[0] * scale, g.pos[1], g.pos[2]]
+            g.size = [g.size[0], g.size[1] * scale, g.size[2]]
+        else:                                                # the handle, on +x
+            g.pos = [g.pos[0] + MUG_OUTER_RADIUS * (scale - 1.0), g.pos[1], g.pos[2]]
 
 
 def build_model() -> 'mujoco.MjModel':

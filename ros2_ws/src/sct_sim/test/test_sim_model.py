@@ -121,3 +121,43 @@ def test_gravity_compensation_matches_the_arm_gravity_torques(model):
         mujoco.mj_forward(model, data)
         expected = pin.computeGeneralizedGravity(kin, kdata, q)
         assert data.qfrc_gravcomp[ix.arm_qvel] == pytest.approx(expected, abs=1e-6)
+
+
+def mug_ring(model):
+    """Radii (m) of the mug's wall boxes about its axis, and their widths along the ring."""
+    mug = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, scene.MUG_BODY)
+    walls = [g for g in range(model.ngeom) if model.geom_bodyid[g] == mug
+             and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX and model.geom_contype[g]
+             and abs(model.geom_size[g][0] - scene.MUG_WALL_HALF_THICKNESS) < 1e-9]
+    return (np.hypot(model.geom_pos[walls, 0], model.geom_pos[walls, 1]),
+            2 * model.geom_size[walls, 1])
+
+
+def test_a_wider_mug_keeps_its_ring_closed_and_moves_bore_handle_and_obstacle_with_it(model):
+    spec = scene.build_spec()
+    scene.scale_mug(spec, 1.5)
+    wide = spec.compile()
+    r1, w1 = mug_ring(model)
+    r15, w15 = mug_ring(wide)
+    assert len(r1) == len(r15) == 20
+    assert r1 == pytest.approx(scene.MUG_WALL_RADIUS) and r15 == pytest.approx(0.057)
+    # 20 boxes every 18 degrees: each at least as wide as the arc between two neighbours.
+    assert np.all(w15 >= 2 * np.pi * 0.057 / 20) and w15 == pytest.approx(1.5 * w1)
+    assert scene.mug_shape(1.5).inner_radius == pytest.approx(0.054)
+    assert scene.mug_shape(1.0) == scene.MUG_SHAPE
+    narrow, widened = scene.scene_obstacles(model), scene.scene_obstacles(wide)
+    assert widened.mug_radius == pytest.approx(1.5 * narrow.mug_radius)
+    assert widened.mug_handle[0] - narrow.mug_handle[0] == pytest.approx(0.5 * 0.041)
+    assert widened.mug_height == narrow.mug_height
+
+
+def test_mug_scale_widens_the_simulated_mug_and_its_events_and_rejects_bad_values():
+    from sct_sim.pouring import PouringSim, SimParams
+
+    sim = PouringSim(SimParams(mug_scale=1.5), np.random.default_rng(0))
+    assert mug_ring(sim.model)[0] == pytest.approx(0.057)
+    assert sim.monitor.mug.inner_radius == pytest.approx(0.054)
+    assert sim.tracer.bore_radius == pytest.approx(0.054)
+    for bad in (0.5, float('nan'), 4.0):
+        with pytest.raises(ValueError, match='mug_scale'):
+            SimParams(mug_scale=bad)
