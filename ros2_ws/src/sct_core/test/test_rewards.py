@@ -168,8 +168,6 @@ def test_shaped_reward_from_poses_uses_rpy_in_the_mug_tip_frame():
     assert t['terminal'] == -20.0
 
 
-
-
 def test_shaped_target_offset_measures_j_to_a_point_over_the_rim_in_the_mug_frame():
     mug = pose((0.6, 0.1, 0.1), rpy=(0.0, 0.0, 0.7))
     sc = Scene({'mug_tip': mug})
@@ -193,6 +191,8 @@ def test_shaped_target_offset_measures_j_to_a_point_over_the_rim_in_the_mug_fram
         make_reward('shaped', {'target_offset': [0.0, 0.055]})
     with pytest.raises(ValueError, match='target_offset'):
         make_reward('shaped', {'target_offset': [0.0, 0.0, float('nan')]})
+
+
 # ------------------------------------------------------------------ the distance term at a
 # state change: measured with the function of the state the step ended in
 
