@@ -232,7 +232,7 @@ class PouringSim:
         bore = scene_mod.mug_shape(self.params.mug_scale)
         self.monitor = EventMonitor(self.model, ix, self.params.events, mug=bore)
         self.tracer = PourTracer(scene_mod.BALL_BODIES, bore_radius=bore.inner_radius,
-                                 outer_radius=scene_mod.MUG_OUTER_RADIUS * self.params.mug_scale)
+                                 outer_radius=self.obstacles.mug_radius)
         self._mug_tip_local = pin.SE3(
             _rot_from_quat(self.model.site_quat[ix.mug_tip]), self.model.site_pos[ix.mug_tip].copy())
         self._tick_dt = 1.0 / self.params.control_rate
