@@ -23,36 +23,74 @@ def start_graph(ros_node, condition='sct-shaped'):
     return engine, sim
 
 
-def test_graph_and_in_process_backends_give_identical_transitions(ros_node):
+def assert_same_transitions(remote):
+    """Two episodes of the same actions in process and through `remote`: every observation,
+    reward, state and end is the same, bit for bit."""
     from sct_sim.env import InProcessBackend
-    from sct_learner.graph_backend import GraphBackend
-
-    start_graph(ros_node)
     rng = np.random.default_rng(5)
     actions = rng.uniform(-1.0, 1.0, size=(25, 3))
     actions[::7] = 1.5          # out of range: clamped identically on both paths
     local = InProcessBackend('sct-shaped')
+    for episode, seed in ((1, 11), (2, 12)):
+        a, b = local.reset(episode, seed), remote.reset(episode, seed)
+        assert np.array_equal(a.observation, b.observation)
+        assert a.state == b.state
+        for step, action in enumerate(actions):
+            a = local.step(episode, step, action)
+            b = remote.step(episode, step, action)
+            assert np.array_equal(a.observation, b.observation), f'step {step}'
+            assert a.reward == b.reward and a.state == b.state, f'step {step}'
+            assert (a.terminated, a.truncated, a.outcome) == \
+                (b.terminated, b.truncated, b.outcome), f'step {step}'
+            assert a.reward_terms == pytest.approx(b.reward_terms, abs=0)
+            if a.terminated or a.truncated:
+                break
+
+
+def test_graph_and_in_process_backends_give_identical_transitions(ros_node):
+    from sct_learner.graph_backend import GraphBackend
+
+    start_graph(ros_node)
     ctx = Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('identity_learner', context=ctx)
     try:
         remote = GraphBackend(node, 3, step_timeout=20.0)
         remote.wait_for_graph(60)
-        for episode, seed in ((1, 11), (2, 12)):
-            a, b = local.reset(episode, seed), remote.reset(episode, seed)
-            assert np.array_equal(a.observation, b.observation)
-            assert a.state == b.state
-            for step, action in enumerate(actions):
-                a = local.step(episode, step, action)
-                b = remote.step(episode, step, action)
-                assert np.array_equal(a.observation, b.observation), f'step {step}'
-                assert a.reward == b.reward and a.state == b.state, f'step {step}'
-                assert (a.terminated, a.truncated, a.outcome) == \
-                    (b.terminated, b.truncated, b.outcome), f'step {step}'
-                assert a.reward_terms == pytest.approx(b.reward_terms, abs=0)
-                if a.terminated or a.truncated:
-                    break
+        assert_same_transitions(remote)
     finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def test_engine_and_sim_hosted_by_the_learner_give_identical_transitions():
+    """train --compose: the engine's and the sim's nodes on the learner's executor, with the
+    parameters bringup gives their processes, step the same transitions as in process; the
+    graph sees them as the nodes they are."""
+    from sct_learner.graph import GraphOptions, robot_nodes
+    from sct_learner.graph_backend import GraphBackend
+    from sct_learner.hosted import HostedNodes
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('hosting_learner', context=ctx)
+    remote = GraphBackend(node, 3, step_timeout=20.0, recorder='')
+    hosted = None
+    try:
+        hosted = HostedNodes(robot_nodes(GraphOptions(compose=True)), ctx)
+        hosted.add_to(remote.executor)
+        assert sorted(n.get_name() for n in hosted.nodes) == ['sct_engine', 'sim']
+        remote.wait_for_graph(60)
+        assert_same_transitions(remote)
+        sim = next(n for n in hosted.nodes if n.get_name() == 'sim')
+        # Its own parameters, not the defaults of its executable (a guarded arm).
+        assert sim.get_parameter('clearance_filter').value is True
+        assert sim.get_parameter('seed').value == 0
+        assert {'sct_engine', 'sim', 'hosting_learner'} <= set(node.get_node_names())
+    finally:
+        remote.close()
+        if hosted is not None:
+            hosted.close()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
 
@@ -89,14 +127,15 @@ def test_short_training_run_checkpoints_plots_and_resumes(ros_node, tmp_path):
     assert again[2]['wall_time'] >= lines[-1]['wall_time']
 
 
-def test_the_train_node_learns_with_the_learner_process(ros_node, tmp_path):
-    """sac.learner process through the graph: the gradient steps run in a process of their
-    own, and the run logs, checkpoints and saves the learner's model."""
+def test_the_train_node_hosting_the_graph_learns_with_the_learner_process(tmp_path):
+    """train --compose with sac.learner process: the learner hosts sct_engine and the sim (no
+    other process of the graph runs), the gradient steps run in a process of their own, and
+    the run logs, checkpoints and saves the learner's model."""
     from sct_learner.overlapped import ProcessOverlappedSAC
-    start_graph(ros_node)
-    done = run_train(tmp_path, '--run', 'proc', '--episodes', '2', '--seed', '4',
+    done = run_train(tmp_path, '--run', 'proc', '--episodes', '2', '--seed', '4', '--compose',
                      params=('-p', 'sac.overlap:=true', '-p', 'sac.learner:=process'))
     assert done.returncode == 0, done.stdout + done.stderr
+    assert 'hosting sct_engine, sim in this process' in done.stdout + done.stderr
     run = tmp_path / 'runs' / 'proc'
     lines = [json.loads(x) for x in (run / 'episodes.jsonl').read_text().splitlines()]
     assert [r['episode'] for r in lines] == [1, 2]

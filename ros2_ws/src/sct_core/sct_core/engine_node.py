@@ -109,8 +109,10 @@ class _Pending:
 
 class SctEngineNode(Node):
 
-    def __init__(self, argv=None):
-        super().__init__('sct_engine')
+    def __init__(self, argv=None, **node_options):
+        # node_options (rclpy Node keywords: context, cli_args, ...) let another process host
+        # the node on its own executor (sct_learner.hosted).
+        super().__init__('sct_engine', **node_options)
         values = self.values = declare_strict(self, PARAMETERS, argv)
         overrides = self._yaml_param('template_overrides')
         self.template = load_template(values['template'], overrides)

@@ -6,7 +6,9 @@ SingleThreadedExecutor.  It is driven by ``spin_once`` in a loop: with rclpy 7.1
 ``spin()`` never ran our callbacks: a node spun with it did not answer a service or a
 subscription and used half a core (bench/repro/events_executor_spin.py reproduces it).
 A service whose callback waits for another service (the engine's reset forwards to
-/robot/reset) must not block the stepping path, hence the second node and thread.
+/robot/reset) must not block the stepping path, hence the second node and thread
+(``ResetThread``; the learner hosting the engine and the sim, sct_learner.hosted, starts the
+same threads and spins the stepping nodes on its own executor).
 """
 from __future__ import annotations
 
@@ -23,15 +25,30 @@ def _spin_quietly(executor):
     spin_until_shutdown(executor.spin, executor.context)
 
 
+class ResetThread:
+    """``reset_node`` spun by a SingleThreadedExecutor on a thread of its own, from now until
+    ``stop()``: its blocking service never holds up the stepping path."""
+
+    def __init__(self, reset_node):
+        self.executor = SingleThreadedExecutor(context=reset_node.context)
+        self.executor.add_node(reset_node)
+        self.thread = threading.Thread(target=_spin_quietly, args=(self.executor,),
+                                       name=reset_node.get_name(), daemon=False)
+        self.thread.start()
+
+    def stop(self, timeout: float = 5.0):
+        """Stop and join the thread.  A thread still inside its executor's wait at interpreter
+        exit aborts the process (std::terminate, exit 134): call this before the nodes and the
+        context go."""
+        self.executor.shutdown(timeout_sec=timeout)
+        self.thread.join(timeout=timeout)
+
+
 def spin_with_reset_thread(node, reset_node, poll: float = 0.1):
     """Spin ``node`` on an events executor in this thread and ``reset_node`` on a
     SingleThreadedExecutor in its own, until the context shuts down (Ctrl-C or a shutdown)
     or KeyboardInterrupt; the reset thread is stopped and joined before returning."""
-    resets = SingleThreadedExecutor(context=node.context)
-    resets.add_node(reset_node)
-    thread = threading.Thread(target=_spin_quietly, args=(resets,), name='reset',
-                              daemon=False)
-    thread.start()
+    resets = ResetThread(reset_node)
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     def loop():
@@ -41,8 +58,5 @@ def spin_with_reset_thread(node, reset_node, poll: float = 0.1):
         # Ctrl-C may land inside a binding call and come out as another exception.
         spin_until_shutdown(loop, node.context)
     finally:
-        # A thread still inside its executor's wait at interpreter exit aborts the process
-        # (std::terminate, exit 134): stop and join it before the nodes and the context go.
-        resets.shutdown(timeout_sec=5.0)
-        thread.join(timeout=5.0)
+        resets.stop()
         executor.shutdown()

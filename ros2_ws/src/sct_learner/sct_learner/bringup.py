@@ -327,8 +327,9 @@ def main(argv=None):
         for spec in others:
             graph.start_node(spec)
         wait_ready(graph, *ready_conditions(opts), args.ready_timeout)
-        console('bringup', f'bringup: {", ".join(s.label for s in others)} ready; starting '
-                           f'train')
+        console('bringup', f'bringup: {", ".join(s.label for s in others) or "nothing else"} '
+                           f'ready; starting train'
+                           + (' (hosting sct_engine and the sim)' if opts.compose else ''))
         if opts.teleop == 'keyboard':
             console('bringup', 'bringup: a person drives through the keyboard: run `ros2 run '
                                'sct_learner teleop` in another terminal'

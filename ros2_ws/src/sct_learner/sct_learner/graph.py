@@ -78,6 +78,10 @@ ARGUMENTS = (
     Argument('record_demos', '0', 'record this many demonstration episodes, driven by the person '
                                   'through teleop, into the bag instead of training (0: train)'),
     Argument('record', 'true', 'record a bag of the run under bags_dir', ('true', 'false')),
+    Argument('compose', 'false', "host sct_engine and the lock-step sim in the learner's "
+                                 "process, their nodes on its executor: the same nodes and "
+                                 "messages, no hop between processes (faster; one process "
+                                 "fails as one)", ('true', 'false')),
     Argument('runs_dir', 'runs', 'folder of the run folders'),
     Argument('bags_dir', 'bags', 'folder of the bags'),
     Argument('config', '', "learner YAML with sections train: and sac: ('': none)"),
@@ -87,7 +91,7 @@ ARGUMENTS = (
 ARGUMENT_NAMES = tuple(a.name for a in ARGUMENTS)
 #: Arguments that mean nothing for one of the robots (the real robot has no sim mode; the sim no
 #: bridge parameter file).
-_NOT_FOR = {'sim': ('bridge_config',), 'real': ('sim_mode',)}
+_NOT_FOR = {'sim': ('bridge_config',), 'real': ('sim_mode', 'compose')}
 
 
 def arguments_for(robot: str) -> tuple:
@@ -117,6 +121,7 @@ class GraphOptions:
     teleop: str = 'none'
     record_demos: int = 0
     record: bool = True
+    compose: bool = False
     runs_dir: str = 'runs'
     bags_dir: str = 'bags'
     config: str = ''
@@ -151,6 +156,9 @@ class GraphOptions:
         if self.teleop == 'scripted' and not self.condition.startswith('sct-'):
             raise ValueError(f"teleop 'scripted' drives the pouring template; condition "
                              f"{self.condition!r} has none")
+        if self.compose and (self.robot != 'sim' or self.sim_mode != 'lockstep'):
+            raise ValueError(f"compose hosts the lock-step sim only, not robot {self.robot!r} "
+                             f"in sim_mode {self.sim_mode!r}")
         if self.robot == 'sim' and self.bridge_config:
             raise ValueError(f'bridge_config {self.bridge_config!r} is for the real robot only')
         return self
@@ -187,7 +195,7 @@ def options_from_strings(values: dict, robot: str) -> GraphOptions:
         episodes=integer('episodes') if v['episodes'] != '' else None, run=v['run'],
         resume=v['resume'], feedback=v['feedback'], sim_mode=v['sim_mode'],
         teleop=v['teleop'], record_demos=integer('record_demos'),
-        record=v['record'] == 'true', runs_dir=v['runs_dir'], bags_dir=v['bags_dir'],
+        record=v['record'] == 'true', compose=v['compose'] == 'true', runs_dir=v['runs_dir'], bags_dir=v['bags_dir'],
         config=v['config'], bridge_config=v['bridge_config']).validate()
 
 
@@ -276,15 +284,12 @@ def engine_timing(opts: GraphOptions) -> dict:
     return timing
 
 
-def graph_nodes(opts: GraphOptions) -> list[NodeSpec]:
-    """The nodes of a run, in start order (the learner last); ``opts`` must be ``resolved``."""
-    opts = opts.validate()
-    if not opts.run_name:
-        raise ValueError('the run has no name: pass the options through resolved() first')
+def robot_nodes(opts: GraphOptions) -> list[NodeSpec]:
+    """The robot side of a run: sct_engine and the sim (or sara_bridge), in start order."""
     from sct_core.engine import default_template_for
-    template = default_template_for(opts.condition)
     nodes = [NodeSpec('engine', 'sct_core', 'sct_engine', parameters={
-        'template': template, 'condition': opts.condition, **engine_timing(opts)})]
+        'template': default_template_for(opts.condition), 'condition': opts.condition,
+        **engine_timing(opts)})]
     if opts.robot == 'sim':
         # The condition's simulation: the baselines explore without the arm's clearance filter
         # and go to the nearest reachable pose past the arm's reach.
@@ -297,6 +302,19 @@ def graph_nodes(opts: GraphOptions) -> list[NodeSpec]:
     else:
         nodes.append(NodeSpec('bridge', 'sct_sim', 'sara_bridge', parameter_files=tuple(
             [opts.bridge_config] if opts.bridge_config else [])))
+    return nodes
+
+
+def graph_nodes(opts: GraphOptions) -> list[NodeSpec]:
+    """The processes of a run, in start order (the learner last); ``opts`` must be
+    ``resolved``.  Composed, the learner hosts the robot side itself (`train --compose` makes
+    the same specs with ``robot_nodes``)."""
+    opts = opts.validate()
+    if not opts.run_name:
+        raise ValueError('the run has no name: pass the options through resolved() first')
+    from sct_core.engine import default_template_for
+    template = default_template_for(opts.condition)
+    nodes = [] if opts.compose else robot_nodes(opts)
     if opts.record:
         nodes.append(NodeSpec('record', 'sct_learner', 'record', parameters={
             'output': str(bag_path(opts)), 'condition': opts.condition,
@@ -318,6 +336,8 @@ def graph_nodes(opts: GraphOptions) -> list[NodeSpec]:
         train += ['--episodes', str(opts.episodes)]
     if opts.config:
         train += ['--config', opts.config]
+    if opts.compose:
+        train += ['--compose']
     learner_parameters = {'reset_timeout': REAL_RESET_TIMEOUT} if opts.robot == 'real' else {}
     nodes.append(NodeSpec('train', 'sct_learner', 'train', arguments=tuple(train),
                           parameters=learner_parameters))
@@ -327,10 +347,14 @@ def graph_nodes(opts: GraphOptions) -> list[NodeSpec]:
 def ready_conditions(opts: GraphOptions) -> tuple[list[str], list[str]]:
     """(services that must be served, topics that must have a subscriber) before the learner
     starts: the engine's and the robot's reset services, and the subscriptions of the engine,
-    the robot and the recorder."""
-    subscribed = ['/robot/target_pose', '/sct/action']
+    the robot and the recorder (composed, the learner starts the engine and the sim itself)."""
+    if opts.compose:
+        services, subscribed = [], []
+    else:
+        services, subscribed = ['/sct/reset_episode', '/robot/reset'], ['/robot/target_pose',
+                                                                         '/sct/action']
     if opts.record:
         subscribed.append('/sct/status')
     if opts.teleop in ('joy', 'scripted'):
         subscribed.append('/joy')
-    return ['/sct/reset_episode', '/robot/reset'], subscribed
+    return services, subscribed

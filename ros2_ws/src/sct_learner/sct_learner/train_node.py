@@ -45,6 +45,11 @@ def parse_args(argv):
     p.add_argument('--stop-window', type=int, help='episodes in the stop-rule window')
     p.add_argument('--learning-starts', type=int, help='SAC learning_starts')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.add_argument('--compose', action='store_true',
+                   help="host sct_engine and the lock-step sim in this process, their nodes on "
+                        "the learner's executor (start no engine or sim beside it): the same "
+                        "nodes and messages without a hop between processes; a failure of "
+                        "either ends the run")
     p.add_argument('--teleop', choices=TELEOP,
                    help="a person at `ros2 run sct_learner teleop`: 'interventions' (take over "
                         "and hand back at any step) or 'demos' (the person drives every step, "
@@ -160,6 +165,20 @@ def load_demos(bags, condition: str, log) -> tuple[list, list]:
     return transitions, sources
 
 
+def host_robot_side(node: LearnerNode, backend, train_cfg: TrainConfig):
+    """sct_engine and the lock-step sim of the run's condition and seed, their nodes on the
+    backend's executor (sct_learner.hosted); the same specs bringup would start as processes."""
+    from sct_learner.graph import GraphOptions, robot_nodes
+    from sct_learner.hosted import HostedNodes
+    opts = GraphOptions(condition=train_cfg.condition, seed=train_cfg.seed,
+                        feedback=train_cfg.feedback, compose=True).validate()
+    hosted = HostedNodes(robot_nodes(opts), node.context)
+    hosted.add_to(backend.executor)
+    node.get_logger().info('hosting ' + ', '.join(n.get_name() for n in hosted.nodes) +
+                           ' in this process')
+    return hosted
+
+
 def run(node: LearnerNode, args) -> int:
     from sct_core.engine import SctEngine, default_template_for
     from sct_core.loader import load_template
@@ -212,7 +231,10 @@ def run(node: LearnerNode, args) -> int:
     def make_env(first):
         return SctGymEnv(backend, first_episode=first, person=person)
 
+    hosted = None
     try:
+        if args.compose:
+            hosted = host_robot_side(node, backend, train_cfg)
         backend.wait_for_graph(train_cfg.reset_timeout)
         if train_cfg.teleop == 'demos':
             result = drive(make_env, train_cfg, sac_cfg, on_episode=on_episode)
@@ -226,6 +248,9 @@ def run(node: LearnerNode, args) -> int:
     except ValueError as exc:
         log.error(str(exc))
         return 2
+    finally:
+        if hosted is not None:
+            hosted.close()
     log.info(f'run {result.run_dir}: {result.episodes} episodes, success rate '
              f'{result.success_rate:.2f} over the last {train_cfg.stop_window}, '
              f'episodes to {train_cfg.stop_success_rate or 0.9:.2f}: '

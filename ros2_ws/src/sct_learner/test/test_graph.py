@@ -9,7 +9,8 @@ import yaml
 
 from sct_learner import bringup
 from sct_learner.graph import (ARGUMENTS, GraphOptions, arguments_for, graph_nodes,
-                               options_from_strings, parameter_text, resolved)
+                               options_from_strings, parameter_text, ready_conditions, resolved,
+                               robot_nodes)
 
 LAUNCH = pathlib.Path(__file__).resolve().parent.parent / 'launch'
 
@@ -22,6 +23,8 @@ CASES = [
     ('sim', {'resume': 'old-run', 'condition': 'sct-sparse'}),
     ('real', {'bridge_config': 'my_bridge.yaml', 'run': 'real-1'}),
     ('real', {'resume': 'real-1', 'record': 'false', 'seed': '2'}),
+    ('sim', {'compose': 'true', 'condition': 'shaped', 'run': 'c'}),
+    ('sim', {'compose': 'true', 'record': 'false', 'run': 'c'}),
 ]
 
 
@@ -49,12 +52,18 @@ def test_bringup_and_launch_arguments_give_the_same_nodes_and_parameters(robot, 
     labels = [n.label for n in nodes]
     record = from_launch.record
     robot_node = 'sim' if robot == 'sim' else 'bridge'
-    assert labels == ['engine', robot_node] + (['record'] if record else []) + ['train']
+    robot_side = [] if from_launch.compose else ['engine', robot_node]
+    assert labels == robot_side + (['record'] if record else []) + ['train']
     by = {n.label: n for n in nodes}
+    train = list(by['train'].arguments)
+    assert ('--compose' in train) is from_launch.compose
+    if from_launch.compose:   # the learner hosts what bringup would have started
+        by.update({n.label: n for n in robot_nodes(from_launch)})
+        services, subscribed = ready_conditions(from_launch)
+        assert services == [] and subscribed == (['/sct/status'] if record else [])
     assert by['engine'].parameters['condition'] == from_launch.condition
     if record:   # the recorder stores the condition in the bag (analyze groups by it)
         assert by['record'].parameters['condition'] == from_launch.condition
-    train = list(by['train'].arguments)
     assert train[train.index('--condition') + 1] == from_launch.condition
     assert train[train.index('--seed') + 1] == str(from_launch.seed)
     if 'resume' in values:
@@ -124,6 +133,9 @@ def test_the_sim_guards_the_arm_in_the_sct_conditions_only(condition, guarded):
     ('real', {'sim_mode': 'realtime'}, "unknown argument.* sim_mode for robot 'real'"),
     ('real', {'feedback': 'sim'}, "feedback 'sim': on the real robot a person judges"),
     ('sim', {'run': 'a', 'resume': 'b'}, "run 'a' and resume 'b' name different runs"),
+    ('sim', {'compose': 'true', 'sim_mode': 'realtime'},
+     "compose hosts the lock-step sim only, not robot 'sim' in sim_mode 'realtime'"),
+    ('real', {'compose': 'true'}, "unknown argument.* compose for robot 'real'"),
 ])
 def test_bad_arguments_are_refused_naming_the_value(robot, values, message):
     with pytest.raises(ValueError, match=message):

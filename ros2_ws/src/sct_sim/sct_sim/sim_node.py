@@ -102,8 +102,10 @@ def outcome_code(events) -> int:
 class SimNode(Node):
     """Holds the parameters, converts messages and calls PouringSim (see the module doc)."""
 
-    def __init__(self, argv=None):
-        super().__init__('sim')
+    def __init__(self, argv=None, **node_options):
+        # node_options (rclpy Node keywords: context, cli_args, ...) let another process host
+        # the node on its own executor (sct_learner.hosted).
+        super().__init__('sim', **node_options)
         values = declare_strict(self, PARAMETERS, argv)
         self.mode = values['mode']
         if self.mode not in ('lockstep', 'realtime'):
