@@ -2,9 +2,12 @@
 
 Every figure comes from this one invocation on the same machine with the same settings: for
 each learner mode the in-process backend (sim + engine library, no DDS) and then, right
-after it, the ROS graph (sct_engine and sim as separate processes, started once and idle
-meanwhile, the learner here talking DDS).  Prints each figure and its ratio to the in-process
-one (goal: graph / in-process >= 0.9 in the sequential, bit-identical mode).
+after it, the ROS graph in each of its two forms: composed (`train --compose`: sct_engine's
+and the sim's nodes hosted by this process, on the learner's executor; their own ROS domain,
+ROS_DOMAIN_ID + 1, so they do not meet the other graph) and as processes (sct_engine and sim
+as separate processes, started once and idle meanwhile, the learner here talking DDS).
+Prints each figure and its ratio to the in-process one (goal: graph / in-process >= 0.9 in
+the sequential, bit-identical mode).
 
     make bench-graph                     # 5000 steps each, learning from step 1000
     python bench/bench_graph.py --steps 1500 --learning-starts 500
@@ -17,6 +20,7 @@ time).  Timings under the profiler are slower than without it.
 """
 import argparse
 import collections
+import dataclasses
 import os
 import pathlib
 import signal
@@ -133,19 +137,28 @@ def main():
                         'or a process)')
     p.add_argument('--no-overlap', action='store_true',
                    help='measure only the sequential mode (= --modes sequential)')
+    p.add_argument('--graphs', default=','.join(GRAPHS),
+                   help='comma-separated forms of the graph to measure, of ' +
+                        ', '.join(GRAPHS) + ' (%(default)s)')
     args = p.parse_args()
     if args.steps <= args.learning_starts:
         p.error(f'--steps ({args.steps}) must exceed --learning-starts ({args.learning_starts})')
     modes = ['sequential'] if args.no_overlap else args.modes.split(',')
+    graphs = args.graphs.split(',')
+    if not graphs or set(graphs) - set(GRAPHS):
+        p.error(f'--graphs must name some of {", ".join(GRAPHS)}, got {args.graphs!r}')
     if 'sequential' not in modes or set(modes) - set(MODES):
         p.error(f'--modes must include sequential and name only {", ".join(MODES)}, got '
                 f'{args.modes!r}')
 
     from sct_sim.env import InProcessBackend, SctGymEnv
     import rclpy
+    from rclpy.context import Context
+    from rclpy.logging import LoggingSeverity
     from sct_learner.bringup import Console, Graph, wait_ready
-    from sct_learner.graph import GraphOptions, graph_nodes, ready_conditions
+    from sct_learner.graph import GraphOptions, graph_nodes, ready_conditions, robot_nodes
     from sct_learner.graph_backend import GraphBackend
+    from sct_learner.hosted import HostedNodes
     # The training graph's engine and sim (lock-step, no recorder); their logs go to files,
     # warnings and errors to this console.  They wait, idle, while the in-process figures are
     # measured: each mode is measured in process and then through the graph, back to back, so
@@ -153,12 +166,20 @@ def main():
     opts = GraphOptions(run='bench-graph', record=False)
     logs = pathlib.Path(args.logs)
     graph = Graph(sink=Console(logs))
-    inproc, over_graph = {}, {}
+    inproc = {}
+    over = {g: {} for g in graphs}
     summary = None
+    composed = None
     try:
-        children = [graph.start_node(spec) for spec in graph_nodes(opts)[:-1]]
-        wait_ready(graph, *ready_conditions(opts), 60)
+        children = []
+        if 'processes' in graphs:
+            children = [graph.start_node(spec) for spec in graph_nodes(opts)[:-1]]
+            wait_ready(graph, *ready_conditions(opts), 60)
         rclpy.init()
+        if 'composed' in graphs:
+            composed = Context()
+            rclpy.init(context=composed,
+                       domain_id=(int(os.environ.get('ROS_DOMAIN_ID', '0')) + 1) % 233)
         first_episode = 1
         for mode in modes:
             inproc[mode], start = train_steps(
@@ -166,34 +187,58 @@ def main():
                 args.steps, args.learning_starts, args.seed, mode)
             print(f'in-process, {MODES[mode]}: {inproc[mode]:.1f} steps/s (start-up '
                   f'{start:.1f} s)', flush=True)
-            node = rclpy.create_node(f'bench_graph_learner_{mode}')
-            # No recorder runs here (record=False): the backend is told so instead of looking
-            # for one for GraphBackend.RECORDER_DISCOVERY seconds at the start of the timing.
-            env = SctGymEnv(GraphBackend(node, 3, recorder=''), first_episode=first_episode,
-                            scene_seed=lambda e: e - first_episode + 1)
-            profile = None
-            if args.profile and mode == 'sequential':
-                pids = {'learner': os.getpid(), **{c.label: c.proc.pid for c in children}}
-                profile = Profiler(pathlib.Path(args.profile), pids)
-            over_graph[mode], start = train_steps(env, args.steps, args.learning_starts,
-                                                  args.seed, mode)
-            if profile is not None:
-                summary = profile.stop(args.steps)
-            first_episode = env.next_episode
-            env.close()
-            node.destroy_node()
-            under = ' (under the profiler)' if profile else ''
-            print(f'graph, {MODES[mode]}: {over_graph[mode]:.1f} steps/s{under} (start-up '
-                  f'{start:.1f} s)', flush=True)
+            for form in graphs:
+                context = composed if form == 'composed' else None
+                node = rclpy.create_node(f'bench_graph_learner_{mode}', context=context)
+                # No recorder runs here (record=False): the backend is told so instead of
+                # looking for one for GraphBackend.RECORDER_DISCOVERY seconds at the start of
+                # the timing.
+                backend = GraphBackend(node, 3, recorder='')
+                hosted = None
+                if form == 'composed':
+                    # New nodes for each mode: their episodes start at 1 again.  A quiet
+                    # console: none of their INFO lines (one per episode).
+                    for name in ('sct_engine', 'sim'):
+                        rclpy.logging.set_logger_level(name, LoggingSeverity.WARN)
+                    hosted = HostedNodes(robot_nodes(dataclasses.replace(opts, compose=True)),
+                                         composed)
+                    hosted.add_to(backend.executor)
+                    first = 1
+                else:
+                    first = first_episode
+                env = SctGymEnv(backend, first_episode=first,
+                                scene_seed=lambda e, first=first: e - first + 1)
+                profile = None
+                if args.profile and mode == 'sequential' and form == 'processes':
+                    pids = {'learner': os.getpid(), **{c.label: c.proc.pid for c in children}}
+                    profile = Profiler(pathlib.Path(args.profile), pids)
+                over[form][mode], start = train_steps(env, args.steps, args.learning_starts,
+                                                      args.seed, mode)
+                if profile is not None:
+                    summary = profile.stop(args.steps)
+                if form == 'processes':
+                    first_episode = env.next_episode
+                env.close()
+                if hosted is not None:
+                    hosted.close()
+                node.destroy_node()
+                under = ' (under the profiler)' if profile else ''
+                print(f'graph ({form}), {MODES[mode]}: {over[form][mode]:.1f} steps/s{under} '
+                      f'(start-up {start:.1f} s)', flush=True)
+        if composed is not None:
+            rclpy.shutdown(context=composed)
         rclpy.try_shutdown()
     finally:
         graph.stop()
     base = inproc['sequential']
-    print(f'sequential graph / in-process: {over_graph["sequential"] / base:.3f} '
-          f'(goal >= 0.9)')
+    for form in graphs:
+        print(f'sequential graph ({form}) / in-process: {over[form]["sequential"] / base:.3f} '
+              f'(goal >= 0.9)')
     for mode in (m for m in modes if m != 'sequential'):
-        print(f'{MODES[mode]}, graph / sequential in-process: {over_graph[mode] / base:.3f} '
-              f'(goal >= 1.2); in process / sequential in-process: {inproc[mode] / base:.3f}')
+        print(f'{MODES[mode]}, in process / sequential in-process: {inproc[mode] / base:.3f}')
+        for form in graphs:
+            print(f'{MODES[mode]}, graph ({form}) / sequential in-process: '
+                  f'{over[form][mode] / base:.3f} (goal >= 1.2)')
     print(f'node logs: {logs}/<node>.log')
     if summary is not None:
         print(summary)
@@ -201,6 +246,7 @@ def main():
     return 0
 
 
+GRAPHS = ('composed', 'processes')
 MODES = {'sequential': 'sequential', 'thread': 'overlapped (learner thread)',
          'process': 'overlapped (learner process)'}
 
