@@ -11,12 +11,13 @@ the sequential, bit-identical mode).
 
     make bench-graph                     # 5000 steps each, learning from step 1000
     python bench/bench_graph.py --steps 1500 --learning-starts 500
-    python bench/bench_graph.py --profile runs/bench-graph/profile   # py-spy of every process
+    python bench/bench_graph.py --profile runs/bench-graph/profile   # py-spy of each graph
 
-With --profile, py-spy samples the learner (this process), sct_engine and sim during the graph
-run and writes, per process, the collapsed stacks (<proc>.txt) and a summary (summary.txt: CPU
-seconds per step, the functions with the most own time, the callers with the most inclusive
-time).  Timings under the profiler are slower than without it.
+With --profile DIR, py-spy samples the sequential graph runs: composed, this process (learner,
+engine and sim) into DIR/composed/; as processes, the learner (this process), sct_engine and
+sim into DIR/processes/.  It writes, per process, the collapsed stacks (<proc>.txt) and a
+summary (summary.txt: CPU seconds per step, the functions with the most own time, the callers
+with the most inclusive time).  Timings under the profiler are slower than without it.
 """
 import argparse
 import collections
@@ -168,7 +169,7 @@ def main():
     graph = Graph(sink=Console(logs))
     inproc = {}
     over = {g: {} for g in graphs}
-    summary = None
+    summaries = []
     composed = None
     try:
         children = []
@@ -209,13 +210,14 @@ def main():
                 env = SctGymEnv(backend, first_episode=first,
                                 scene_seed=lambda e, first=first: e - first + 1)
                 profile = None
-                if args.profile and mode == 'sequential' and form == 'processes':
-                    pids = {'learner': os.getpid(), **{c.label: c.proc.pid for c in children}}
-                    profile = Profiler(pathlib.Path(args.profile), pids)
+                if args.profile and mode == 'sequential':
+                    pids = ({'composed': os.getpid()} if form == 'composed' else
+                            {'learner': os.getpid(), **{c.label: c.proc.pid for c in children}})
+                    profile = Profiler(pathlib.Path(args.profile) / form, pids)
                 over[form][mode], start = train_steps(env, args.steps, args.learning_starts,
                                                       args.seed, mode)
                 if profile is not None:
-                    summary = profile.stop(args.steps)
+                    summaries.append(profile.stop(args.steps))
                 if form == 'processes':
                     first_episode = env.next_episode
                 env.close()
@@ -240,9 +242,9 @@ def main():
             print(f'{MODES[mode]}, graph ({form}) / sequential in-process: '
                   f'{over[form][mode] / base:.3f} (goal >= 1.2)')
     print(f'node logs: {logs}/<node>.log')
-    if summary is not None:
-        print(summary)
-        print(f'profiles: {args.profile}/<process>.txt (py-spy collapsed stacks)')
+    if summaries:
+        print('\n'.join(summaries))
+        print(f'profiles: {args.profile}/<graph>/<process>.txt (py-spy collapsed stacks)')
     return 0
 
 
