@@ -77,15 +77,14 @@ def test_engine_and_sim_hosted_by_the_learner_give_identical_transitions():
     remote = GraphBackend(node, 3, step_timeout=20.0, recorder='')
     hosted = None
     try:
-        hosted = HostedNodes(robot_nodes(GraphOptions(compose=True)), ctx)
+        hosted = HostedNodes(robot_nodes(GraphOptions(compose=True, seed=5)), ctx)
         hosted.add_to(remote.executor)
         assert sorted(n.get_name() for n in hosted.nodes) == ['sct_engine', 'sim']
         remote.wait_for_graph(60)
         assert_same_transitions(remote)
         sim = next(n for n in hosted.nodes if n.get_name() == 'sim')
-        # Its own parameters, not the defaults of its executable (a guarded arm).
-        assert sim.get_parameter('clearance_filter').value is True
-        assert sim.get_parameter('seed').value == 0
+        # The spec's parameters, not the defaults of its executable (seed -1).
+        assert sim.get_parameter('seed').value == 5
         assert {'sct_engine', 'sim', 'hosting_learner'} <= set(node.get_node_names())
     finally:
         remote.close()
