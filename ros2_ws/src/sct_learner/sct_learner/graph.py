@@ -8,7 +8,8 @@ parameter files).  `bringup` starts each spec as a process; ``train.launch.py`` 
 parameter of its own, so the two cannot drift apart.
 
 Two robots:
-  sim   engine + sim (lock-step or real time) + recorder + learner
+  sim   engine + sim (lock-step or real time) + recorder + learner; composed (lock-step only),
+        recorder + a learner that hosts the engine and the sim (``robot_nodes``)
   real  engine + sara_bridge + recorder + learner; a person judges episodes with
         `ros2 run sct_learner operator` in a terminal of their own (docs/real-robot.md)
 
