@@ -21,7 +21,6 @@ with the most inclusive time).  Timings under the profiler are slower than witho
 """
 import argparse
 import collections
-import dataclasses
 import os
 import pathlib
 import signal
@@ -157,9 +156,9 @@ def main():
     from rclpy.context import Context
     from rclpy.logging import LoggingSeverity
     from sct_learner.bringup import Console, Graph, wait_ready
-    from sct_learner.graph import GraphOptions, graph_nodes, ready_conditions, robot_nodes
+    from sct_learner.graph import GraphOptions, graph_nodes, ready_conditions
     from sct_learner.graph_backend import GraphBackend
-    from sct_learner.hosted import HostedNodes
+    from sct_learner.hosted import host_robot_side
     # The training graph's engine and sim (lock-step, no recorder); their logs go to files,
     # warnings and errors to this console.  They wait, idle, while the in-process figures are
     # measured: each mode is measured in process and then through the graph, back to back, so
@@ -201,9 +200,7 @@ def main():
                     # console: none of their INFO lines (one per episode).
                     for name in ('sct_engine', 'sim'):
                         rclpy.logging.set_logger_level(name, LoggingSeverity.WARN)
-                    hosted = HostedNodes(robot_nodes(dataclasses.replace(opts, compose=True)),
-                                         composed)
-                    hosted.add_to(backend.executor)
+                    hosted = host_robot_side(opts, composed, backend.executor)
                     first = 1
                 else:
                     first = first_episode

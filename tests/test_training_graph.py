@@ -67,9 +67,9 @@ def test_engine_and_sim_hosted_by_the_learner_give_identical_transitions():
     """train --compose: the engine's and the sim's nodes on the learner's executor, with the
     parameters bringup gives their processes, step the same transitions as in process; the
     graph sees them as the nodes they are."""
-    from sct_learner.graph import GraphOptions, robot_nodes
+    from sct_learner.graph import GraphOptions
     from sct_learner.graph_backend import GraphBackend
-    from sct_learner.hosted import HostedNodes
+    from sct_learner.hosted import host_robot_side
 
     ctx = Context()
     rclpy.init(context=ctx)
@@ -77,8 +77,7 @@ def test_engine_and_sim_hosted_by_the_learner_give_identical_transitions():
     remote = GraphBackend(node, 3, step_timeout=20.0, recorder='')
     hosted = None
     try:
-        hosted = HostedNodes(robot_nodes(GraphOptions(compose=True, seed=5)), ctx)
-        hosted.add_to(remote.executor)
+        hosted = host_robot_side(GraphOptions(seed=5), ctx, remote.executor)
         assert sorted(n.get_name() for n in hosted.nodes) == ['sct_engine', 'sim']
         remote.wait_for_graph(60)
         assert_same_transitions(remote)

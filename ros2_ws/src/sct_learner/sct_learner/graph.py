@@ -196,7 +196,8 @@ def options_from_strings(values: dict, robot: str) -> GraphOptions:
         episodes=integer('episodes') if v['episodes'] != '' else None, run=v['run'],
         resume=v['resume'], feedback=v['feedback'], sim_mode=v['sim_mode'],
         teleop=v['teleop'], record_demos=integer('record_demos'),
-        record=v['record'] == 'true', compose=v['compose'] == 'true', runs_dir=v['runs_dir'], bags_dir=v['bags_dir'],
+        record=v['record'] == 'true', compose=v['compose'] == 'true',
+        runs_dir=v['runs_dir'], bags_dir=v['bags_dir'],
         config=v['config'], bridge_config=v['bridge_config']).validate()
 
 

@@ -10,9 +10,12 @@ messages on the same topics; a recorder or a watcher elsewhere sees the same gra
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib
 
 from sct_core.node_spin import ResetThread
+
+from sct_learner.graph import GraphOptions, robot_nodes
 
 #: (package, executable) -> the node class that executable runs.
 NODE_CLASSES = {('sct_core', 'sct_engine'): 'sct_core.engine_node:SctEngineNode',
@@ -58,3 +61,13 @@ class HostedNodes:
             node.reset_node.destroy_node()
             node.destroy_node()
         self.nodes, self._resets = [], []
+
+
+def host_robot_side(opts: GraphOptions, context, executor) -> HostedNodes:
+    """sct_engine and the lock-step sim of ``opts`` (its condition, seed and feedback; the
+    specs bringup would start as processes) in ``context``, their stepping nodes on
+    ``executor``."""
+    hosted = HostedNodes(robot_nodes(dataclasses.replace(opts, compose=True).validate()),
+                         context)
+    hosted.add_to(executor)
+    return hosted

@@ -166,14 +166,12 @@ def load_demos(bags, condition: str, log) -> tuple[list, list]:
 
 
 def host_robot_side(node: LearnerNode, backend, train_cfg: TrainConfig):
-    """sct_engine and the lock-step sim of the run's condition and seed, their nodes on the
-    backend's executor (sct_learner.hosted); the same specs bringup would start as processes."""
-    from sct_learner.graph import GraphOptions, robot_nodes
-    from sct_learner.hosted import HostedNodes
-    opts = GraphOptions(condition=train_cfg.condition, seed=train_cfg.seed,
-                        feedback=train_cfg.feedback, compose=True).validate()
-    hosted = HostedNodes(robot_nodes(opts), node.context)
-    hosted.add_to(backend.executor)
+    """sct_engine and the lock-step sim of the run (sct_learner.hosted) on the backend's
+    executor."""
+    from sct_learner.graph import GraphOptions
+    from sct_learner.hosted import host_robot_side as host
+    hosted = host(GraphOptions(condition=train_cfg.condition, seed=train_cfg.seed,
+                               feedback=train_cfg.feedback), node.context, backend.executor)
     node.get_logger().info('hosting ' + ', '.join(n.get_name() for n in hosted.nodes) +
                            ' in this process')
     return hosted
