@@ -170,17 +170,22 @@ class TiltRate(MappingTerm):
 class Twist(MappingTerm):
     TYPE = 'twist'
     DOC = ('six inputs -> tool velocity for one step: linear (world axes, m per step) and '
-           'angular (rotation vector, world axes, about the tool origin)')
+           'angular (rotation vector, world axes, about the pivot: the tool origin unless '
+           'given)')
     ARGS = (
         Arg('inputs', 'inputs', doc='six action indices: vx, vy, vz, wx, wy, wz'),
         Arg('linear_gain', 'gain', doc='m per step at input 1 (one number or three)'),
         Arg('angular_gain_deg', 'gain', doc='deg per step at input 1 (one number or three)'),
         Arg('max_linear', 'positive', None, 'largest translation per step (m)'),
         Arg('max_angular_deg', 'angle_deg', None, 'largest rotation per step (deg)', lo=0.0),
+        Arg('pivot', 'vector3', (0.0, 0.0, 0.0),
+            'point in the tool frame (m) that the angular velocity turns about and the linear '
+            'one moves, e.g. the end effector holding the tool; the tool origin by default'),
     )
 
     def __init__(self, name, args, ctx):
         super().__init__(name, args, ctx)
+        self._pivot = np.array(self.pivot, dtype=float) if any(self.pivot) else None
         if len(self.inputs) != 6:
             ctx.error('inputs', 'exactly six input indices', ctx.raw('inputs'))
         self._lin = ctx.per_axis('linear_gain', self.linear_gain, 3)
@@ -198,7 +203,15 @@ class Twist(MappingTerm):
         n = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
         if self.max_angular_rad is not None and n > self.max_angular_rad:
             w = [c * self.max_angular_rad / n for c in w]
-        return d, (np.array(w) if n > 0.0 else None)
+        if n == 0.0:
+            return d, None
+        w = np.array(w)
+        if self._pivot is not None:
+            # Turning by Q about the pivot c = p + R pivot moves the tool origin by (I - Q) R pivot.
+            r = R @ self._pivot
+            t = r - pin.exp3(w) @ r
+            d = [d[0] + t[0], d[1] + t[1], d[2] + t[2]]
+        return d, w
 
 
 # --------------------------------------------------------------------------- constraints

@@ -185,3 +185,24 @@ def test_the_baselines_twist_slides_along_the_edge_of_the_reach_instead_of_stopp
         'shaped', sim_params={'controller': ControllerParams()}))
     assert info['target_rejected'] and info['detail'].startswith('target out of reach')
     assert np.linalg.norm(positions[-1] - positions[19]) < 1e-3
+
+
+def _site(sim, sid):
+    return pin.SE3(sim.data.site_xmat[sid].reshape(3, 3).copy(), sim.data.site_xpos[sid].copy())
+
+
+def test_the_baselines_twist_turns_about_the_flange_that_holds_the_thermos():
+    # The 'none' template's end effector is the sim's flange, read in the tip frame; a pure
+    # angular input turns the thermos about it, so the flange stays put and the tip swings.
+    env = SctGymEnv.in_process('shaped', seed=0)
+    env.reset(seed=0)
+    sim = env.backend.sim
+    ee = np.array(env.backend.engine.template.parameters['end_effector'])
+    tip, flange = _site(sim, sim.index.thermos_tip), _site(sim, sim.index.flange)
+    assert tip.actInv(flange.translation) == pytest.approx(ee, abs=1e-9)
+    for _ in range(5):
+        env.step(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0], dtype=np.float32))
+    tip2, flange2 = _site(sim, sim.index.thermos_tip), _site(sim, sim.index.flange)
+    assert np.linalg.norm(flange2.translation - flange.translation) < 0.004
+    assert np.linalg.norm(tip2.translation - tip.translation) > 0.03
+    assert tip2.actInv(flange2.translation) == pytest.approx(ee, abs=1e-9)
