@@ -57,7 +57,16 @@ def tilt_deg(tool, mug) -> float:
 
 
 def pour(backend, seed, h, r, rate, linear_step=0.025, noise=0.0, rng=None):
-    """One scripted episode; returns (outcome, detail, tilt-term sum, bonus sum in the pour)."""
+    """One scripted episode; returns (outcome, detail, tilt-term sum, bonus sum in the pour).
+
+    The twist turns about the template's ``pivot`` (in the tip frame), so the script takes the
+    tip's swing of a step's rotation off its translation.
+    """
+    import pinocchio as pin
+
+    params = backend.engine.template.parameters
+    pivot = np.array(params['pivot'], dtype=float)
+    angular_step = math.radians(float(params['angular_step_deg']))
     backend.reset(0, seed)
     tool, scene = backend.measured()
     mug = scene['mug_tip']
@@ -75,7 +84,6 @@ def pour(backend, seed, h, r, rate, linear_step=0.025, noise=0.0, rng=None):
         tool, scene = backend.measured()
         goal = {'lift': high, 'tilt': high, 'down': above, 'in': spot, 'pour': spot}[phase]
         a = np.zeros(6)
-        a[:3] = np.clip((goal - tool.translation) / linear_step, -1.0, 1.0)
         gap = np.linalg.norm(goal - tool.translation)
         if phase == 'lift' and gap < 0.005:
             phase = 'tilt'
@@ -89,6 +97,9 @@ def pour(backend, seed, h, r, rate, linear_step=0.025, noise=0.0, rng=None):
             phase = 'pour'
         elif phase == 'pour':
             a[3:] = axis * rate
+        arm = tool.rotation @ pivot
+        swing = arm - pin.exp3(a[3:] * angular_step) @ arm
+        a[:3] = np.clip((goal - tool.translation - swing) / linear_step, -1.0, 1.0)
         if noise and phase in ('in', 'pour'):
             a = np.clip(a + rng.normal(0.0, noise, 6), -1.0, 1.0)
         t = backend.step(0, k, a)

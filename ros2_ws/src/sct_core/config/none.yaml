@@ -1,12 +1,9 @@
 # "No SCT" template for the paper's RL-Shaped and RL-Sparse baselines: the 6-D action is an
-# end-effector velocity for one step, with no active constraint.  The end effector is the
-# flange that holds the thermos: the twist turns about it and moves it, so tilting the thermos
-# also swings its tip (7.5 cm above the flange's height) forwards, as a wrist tilting a held
-# flask does.
+# end-effector velocity for one step, with no active constraint.
 name: none
 description: >-
-  a1..a3 -> linear velocity of the end effector (world axes), a4..a6 -> angular velocity
-  (rotation vector, world axes, about the end effector); one state, no constraint.
+  a1..a3 -> linear velocity of the pivot (world axes), a4..a6 -> angular velocity (rotation
+  vector, world axes, about the pivot: the thermos tip unless set); one state, no constraint.
 inputs: 6
 tool:
   up_axis: +z
@@ -15,11 +12,12 @@ target_frame: mug_tip
 parameters:
   linear_step: 0.025      # m per step at |a_i| = 1 (same speed as the pouring template)
   angular_step_deg: 6.0   # deg per step at |a_i| = 1
-  # The end effector (the arm's flange, attachment_site) in the thermos-tip frame (m): 10 cm
-  # behind the thermos axis along the flange axis (tip x) and 7.5 cm below the tip (the clamp
-  # holds the thermos at half height; sct_sim/models/thermos.xml).  [0, 0, 0] turns about the
-  # tip instead.
-  end_effector: [-0.1, 0.0, -0.075]
+  # The point the twist moves and turns about, in the thermos-tip frame (m).  [0, 0, 0]: the
+  # tip, the frame the SCT moves too.  [-0.1, 0.0, -0.075]: the arm's flange that holds the
+  # thermos (10 cm behind its axis along the flange axis, tip x, and 7.5 cm below the tip;
+  # sct_sim/models/thermos.xml), so that a tilt also swings the tip, as a wrist tilting a held
+  # flask does.
+  pivot: [0.0, 0.0, 0.0]
 
 initial_state: free
 
@@ -30,7 +28,7 @@ states:
         inputs: [0, 1, 2, 3, 4, 5]
         linear_gain: $linear_step
         angular_gain_deg: $angular_step_deg
-        pivot: $end_effector
+        pivot: $pivot
     constraints: []
     # Not used by the FSM (no transition); reported in the status for analysis and used by
     # the sct_* rewards if they are run with this template.

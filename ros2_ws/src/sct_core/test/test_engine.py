@@ -204,30 +204,35 @@ def test_missing_scene_frame():
         e.reset(pose(), Scene({'cup': pose()}))
 
 
-def test_none_template_is_an_unconstrained_end_effector_velocity():
-    template = load_template('none')
-    ee = np.array(template.parameters['end_effector'])
-    assert ee.tolist() == [-0.1, 0.0, -0.075]
-    e = SctEngine(template, 'shaped')
+def test_none_template_is_an_unconstrained_velocity():
+    e = SctEngine(load_template('none'), 'shaped')
     sc = scene()
     H = pose((0.4, 0.0, -1.0))                 # far below the table: nothing stops it
     e.reset(H, sc)
     r = e.step(H, (0.0, 0.0, -1.0, 1.0, 0.0, 0.0), sc)
-    # The end effector moves by the linear part; the tool turns 6 degrees about it, which
-    # swings the tip (7.5 cm above the end effector) towards -y.
-    np.testing.assert_allclose(r.target.act(ee) - H.act(ee), (0.0, 0.0, -0.025), atol=1e-12)
+    np.testing.assert_allclose(r.target.translation, (0.4, 0.0, -1.025))
+    np.testing.assert_allclose(r.target.rotation, pin.rpy.rpyToMatrix(6 * DEG, 0, 0),
+                               atol=1e-12)
+    assert r.effects == () and not r.constraint_active
+    assert list(r.reward_terms) == ['distance', 'near_bonus', 'tilt', 'terminal']
+
+
+def test_the_twist_about_a_pivot_moves_the_pivot_and_swings_the_tool_origin():
+    flange = [-0.1, 0.0, -0.075]
+    e = SctEngine(load_template('none', {'pivot': flange}), 'shaped')
+    sc = scene()
+    H = pose((0.4, 0.0, -1.0))
+    e.reset(H, sc)
+    r = e.step(H, (0.0, 0.0, -1.0, 1.0, 0.0, 0.0), sc)
+    # The pivot moves by the linear part; the tool turns 6 degrees about it, which swings the
+    # tip (7.5 cm above the pivot) towards -y.
+    c = np.array(flange)
+    np.testing.assert_allclose(r.target.act(c) - H.act(c), (0.0, 0.0, -0.025), atol=1e-12)
     np.testing.assert_allclose(r.target.rotation, pin.rpy.rpyToMatrix(6 * DEG, 0, 0),
                                atol=1e-12)
     np.testing.assert_allclose(r.target.translation,
                                (0.4, -0.075 * math.sin(6 * DEG),
                                 -1.025 - 0.075 * (1 - math.cos(6 * DEG))), atol=1e-12)
-    assert r.effects == () and not r.constraint_active
-    assert list(r.reward_terms) == ['distance', 'near_bonus', 'tilt', 'terminal']
-    # With the pivot at the tool origin the tip itself moves by the linear part only.
-    e = SctEngine(load_template('none', {'end_effector': [0.0, 0.0, 0.0]}), 'shaped')
-    e.reset(H, sc)
-    r = e.step(H, (0.0, 0.0, -1.0, 1.0, 0.0, 0.0), sc)
-    np.testing.assert_allclose(r.target.translation, (0.4, 0.0, -1.025), atol=1e-12)
 
 
 @pytest.mark.parametrize('raw, verdict, expected', [
