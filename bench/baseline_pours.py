@@ -59,14 +59,14 @@ def tilt_deg(tool, mug) -> float:
 def pour(backend, seed, h, r, rate, linear_step=0.025, noise=0.0, rng=None):
     """One scripted episode; returns (outcome, detail, tilt-term sum, bonus sum in the pour).
 
-    The twist turns about the template's ``pivot`` (in the tip frame), so the script takes the
-    tip's swing of a step's rotation off its translation.
+    The twist turns about the template's ``pivot``, so the script takes the tip's swing of a
+    step's rotation (the template's own mapping of the angular inputs alone) off its
+    translation.
     """
-    import pinocchio as pin
+    from sct_core import Scene
 
-    params = backend.engine.template.parameters
-    pivot = np.array(params['pivot'], dtype=float)
-    angular_step = math.radians(float(params['angular_step_deg']))
+    template = backend.engine.template
+    mapping = template.state(template.initial_state).input_mapping
     backend.reset(0, seed)
     tool, scene = backend.measured()
     mug = scene['mug_tip']
@@ -97,8 +97,7 @@ def pour(backend, seed, h, r, rate, linear_step=0.025, noise=0.0, rng=None):
             phase = 'pour'
         elif phase == 'pour':
             a[3:] = axis * rate
-        arm = tool.rotation @ pivot
-        swing = arm - pin.exp3(a[3:] * angular_step) @ arm
+        swing = mapping.map(np.r_[0.0, 0.0, 0.0, a[3:]], tool, Scene(scene)).translation
         a[:3] = np.clip((goal - tool.translation - swing) / linear_step, -1.0, 1.0)
         if noise and phase in ('in', 'pour'):
             a = np.clip(a + rng.normal(0.0, noise, 6), -1.0, 1.0)
