@@ -8,6 +8,7 @@ the rim, which is where the arm used to touch them.
 """
 import multiprocessing
 import os
+import signal
 
 import numpy as np
 import pytest
@@ -51,10 +52,16 @@ def test_random_actions_through_the_sct_never_collide():
     episodes = steps = acted = 0
     collisions = []
     # Forked workers: the function lives in this test module, which spawned workers could not
-    # import; they only step the in-process sim (no ROS, no torch).
+    # import; they only step the in-process sim (no ROS, no torch).  A fork inherits the
+    # SIGTERM handler that rclpy installed in this process for earlier tests, which keeps a
+    # worker alive through the pool's terminate: the workers take the default back, and the
+    # pool is closed and joined, so they end on their own once the work is done.
     workers = min(len(SEEDS), os.cpu_count() or 1)
-    with multiprocessing.get_context('fork').Pool(workers) as pool:
+    with multiprocessing.get_context('fork').Pool(
+            workers, initializer=signal.signal, initargs=(signal.SIGTERM, signal.SIG_DFL)) as pool:
         results = pool.starmap(run_seed, [(seed, STEPS_PER_SEED) for seed in SEEDS])
+        pool.close()
+        pool.join()
     for e, s, a, c in results:
         episodes, steps, acted, collisions = episodes + e, steps + s, acted + a, collisions + c
     assert steps >= 20_000
