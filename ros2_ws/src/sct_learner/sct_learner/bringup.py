@@ -24,11 +24,16 @@ import time
 PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent():
+def die_with_parent(parent_pid=None):
+    """Have the kernel send this process SIGTERM when its parent dies (PR_SET_PDEATHSIG), so
+    a killed parent leaves no child running.  With `parent_pid`, a parent that died before
+    the request was made ends this process at once."""
     try:
         ctypes.CDLL('libc.so.6', use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except OSError:
         pass
+    if parent_pid is not None and os.getppid() != parent_pid:
+        os._exit(1)
 
 
 def find_executable(package: str, name: str) -> pathlib.Path:
@@ -56,7 +61,7 @@ class Child:
         self.proc = subprocess.Popen(
             argv, stdout=subprocess.PIPE if stream else None,
             stderr=subprocess.STDOUT if stream else None, stdin=subprocess.DEVNULL,
-            start_new_session=True, preexec_fn=_die_with_parent)
+            start_new_session=True, preexec_fn=die_with_parent)
         self.thread = None
         if stream:
             self.thread = threading.Thread(target=self._pump, daemon=True)

@@ -31,6 +31,7 @@ import yaml
 
 import numpy as np
 
+from sct_learner.bringup import die_with_parent
 from sct_learner.config import CONDITIONS, SacConfig, TrainConfig, merged
 from sct_learner.episode_log import read_log
 from sct_learner.plots import episodes_to_rate, plot_learning_curves
@@ -435,9 +436,13 @@ def run_jobs(args, jobs, workers, record, say):
                                         args.window))
     else:
         # 'spawn': every worker starts a fresh interpreter (torch, MuJoCo and DDS state are
-        # not fork-safe), and one torch thread each, so the runs share the cores evenly.
+        # not fork-safe), and one torch thread each, so the runs share the cores evenly.  The
+        # workers die with this process: killed, it leaves no run training on its own (each
+        # resumes from its checkpoint when the command is run again).
         ctx = multiprocessing.get_context('spawn')
-        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx,
+                                                    initializer=die_with_parent,
+                                                    initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(_run_one, args.backend, cfg, sac, args.variant,
                                    args.threshold, args.window): (cond, seed)
                        for cond, seed, cfg, sac in jobs}

@@ -1,5 +1,11 @@
 """Learner library without ROS: settings, episode log and resume, learning-curve figures."""
 import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -153,3 +159,62 @@ def test_experiment_demonstrations_record_the_stand_ins_unsteadiness(capsys):
         with pytest.raises(SystemExit):
             parse_args(argv)
         assert named in capsys.readouterr().err
+
+
+def _children(pid):
+    """Pids of the live processes whose parent is `pid` (from /proc)."""
+    out = []
+    for stat in pathlib.Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != 'Z':
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid):
+    try:
+        state = pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != 'Z'
+
+
+def test_experiment_workers_die_with_a_killed_experiment(tmp_path):
+    """Two runs side by side; the experiment is killed outright (no cleanup of its own): its
+    workers must not go on training on their own into the run folders."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(120 + os.getpid() % 60),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'sct_learner.experiment', '--conditions', 'sct-shaped',
+         '--seeds', '0,1', '--episodes', '200', '--jobs', '2', '--out', str(tmp_path / 'exp')],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True)
+    try:
+        logs = [tmp_path / 'exp' / f'sct-shaped-s{s}' / 'episodes.jsonl' for s in (0, 1)]
+        deadline = time.monotonic() + 240
+        while not all(p.exists() and p.stat().st_size for p in logs):
+            assert proc.poll() is None, f'experiment exited early ({proc.returncode})'
+            assert time.monotonic() < deadline, 'the runs logged no episode in 240 s'
+            time.sleep(0.5)
+        workers = [c for c in _children(proc.pid)
+                   if b'spawn_main' in pathlib.Path(f'/proc/{c}/cmdline').read_bytes()]
+        assert len(workers) == 2, workers
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        deadline = time.monotonic() + 30
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), 'workers outlived the killed experiment'
+        sizes = [p.stat().st_size for p in logs]
+        time.sleep(2.0)
+        assert [p.stat().st_size for p in logs] == sizes, 'the run logs still grow'
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)   # whatever is left of its group
+        except ProcessLookupError:
+            pass
