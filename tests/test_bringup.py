@@ -10,24 +10,12 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rlsct_testing import executable, finish, start_bringup, wait_for
+from rlsct_testing import child_processes, executable, finish, start_bringup, wait_for
 
 pytestmark = pytest.mark.ros
 
 # ROS node name of each graph label.
 NODE_NAMES = {'engine': 'sct_engine', 'sim': 'sim', 'record': 'sct_recorder'}
-def children(pid):
-    """(pid, command line) of the processes whose parent is pid."""
-    out = []
-    for stat in pathlib.Path('/proc').glob('[0-9]*/stat'):
-        try:
-            fields = stat.read_text().rsplit(')', 1)[1].split()
-            if int(fields[1]) == pid:
-                cmd = (stat.parent / 'cmdline').read_bytes().split(b'\0')
-                out.append((int(stat.parent.name), [c.decode() for c in cmd if c]))
-        except (OSError, IndexError, ValueError):
-            pass
-    return out
 
 
 def arguments(child):
@@ -76,7 +64,7 @@ def quiet_run(tmp_path_factory):
         # its command line first, then the other nodes' parameters, before a 2-episode run
         # can be over (waiting for its run folder first left too little time on a fast graph).
         def learner_args():
-            return [args for _, args in map(arguments, children(proc.pid)) if args is not None]
+            return [args for _, args in map(arguments, child_processes(proc.pid)) if args is not None]
         wait_for(lambda: learner_args() or proc.poll() is not None, 90,
                  what='the learner process')
         seen['train'] = learner_args()
@@ -123,7 +111,7 @@ def test_ctrl_c_stops_every_node_cleanly_and_says_how_to_resume(tmp_path):
     try:
         wait_for(lambda: (episodes.exists() and episodes.read_text().count('\n') >= 1)
                  or proc.poll() is not None, 180, what='the first episode')
-        nodes = children(proc.pid)
+        nodes = child_processes(proc.pid)
         assert len(nodes) == 4, nodes
         proc.send_signal(signal.SIGINT)
         t0 = time.monotonic()
@@ -149,7 +137,7 @@ def test_a_dying_learner_is_reported_and_the_graph_stopped(tmp_path):
     try:
         wait_for(lambda: episodes.exists() or proc.poll() is not None, 180,
                  what='the learner to run')
-        nodes = children(proc.pid)
+        nodes = child_processes(proc.pid)
         learner = [pid for pid, args in map(arguments, nodes) if args is not None]
         assert len(nodes) == 3 and len(learner) == 1, nodes
         os.kill(learner[0], signal.SIGKILL)

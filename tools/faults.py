@@ -37,7 +37,7 @@ import tempfile
 import time
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from rlsct_testing import executable  # noqa: E402
+from rlsct_testing import child_processes, executable  # noqa: E402
 
 VICTIMS = {'train': 'lib/sct_learner/train', 'engine': 'lib/sct_core/sct_engine',
            'sim': 'lib/sct_sim/sim', 'record': 'lib/sct_learner/record'}
@@ -56,20 +56,10 @@ sac:
 def _pids_of(parent: int) -> dict:
     """{victim: pid} of bringup's children, found by their executables."""
     out = {}
-    for entry in pathlib.Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / 'stat').read_text()
-            cmd = (entry / 'cmdline').read_bytes().split(b'\0')
-        except OSError:
-            continue
-        ppid = int(stat.rsplit(')', 1)[1].split()[1])
-        if ppid != parent:
-            continue
+    for pid, cmd in child_processes(parent):
         for name, tail in VICTIMS.items():
-            if any(part.decode(errors='replace').endswith(tail) for part in cmd):
-                out[name] = int(entry.name)
+            if any(part.endswith(tail) for part in cmd):
+                out[name] = pid
     return out
 
 

@@ -83,6 +83,29 @@ def executable(package, name):
     return path
 
 
+def child_processes(pid):
+    """(pid, command line as a list of str) of the processes whose parent is `pid`, read from
+    /proc; a child that has exited but is not reaped yet has an empty command line."""
+    out = []
+    for stat in pathlib.Path('/proc').glob('[0-9]*/stat'):
+        try:
+            if int(stat.read_text().rsplit(')', 1)[1].split()[1]) != pid:
+                continue
+            cmd = (stat.parent / 'cmdline').read_bytes().split(b'\0')
+        except (OSError, IndexError, ValueError):
+            continue
+        out.append((int(stat.parent.name), [c.decode(errors='replace') for c in cmd if c]))
+    return out
+
+
+def process_alive(pid):
+    """Whether process `pid` exists and is not a zombie."""
+    try:
+        return pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0] != 'Z'
+    except (OSError, IndexError):
+        return False
+
+
 def wait_for(predicate, timeout, interval=0.05, what='condition'):
     """Poll predicate() until it is true; raise AssertionError naming `what` on timeout."""
     deadline = time.monotonic() + timeout

@@ -1,7 +1,6 @@
 """Learner library without ROS: settings, episode log and resume, learning-curve figures."""
 import json
 import os
-import pathlib
 import signal
 import subprocess
 import sys
@@ -9,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from rlsct_testing import child_processes, process_alive
 
 from sct_learner.config import SacConfig, TrainConfig, from_mapping, load_yaml, merged
 from sct_learner.episode_log import EpisodeLog, EpisodeRecord, read_log
@@ -161,27 +161,6 @@ def test_experiment_demonstrations_record_the_stand_ins_unsteadiness(capsys):
         assert named in capsys.readouterr().err
 
 
-def _children(pid):
-    """Pids of the live processes whose parent is `pid` (from /proc)."""
-    out = []
-    for stat in pathlib.Path('/proc').glob('[0-9]*/stat'):
-        try:
-            fields = stat.read_text().rsplit(')', 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid and fields[0] != 'Z':
-            out.append(int(stat.parent.name))
-    return out
-
-
-def _alive(pid):
-    try:
-        state = pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != 'Z'
-
-
 def test_experiment_workers_die_with_a_killed_experiment(tmp_path):
     """Two runs side by side; the experiment is killed outright (no cleanup of its own): its
     workers must not go on training on their own into the run folders."""
@@ -199,15 +178,15 @@ def test_experiment_workers_die_with_a_killed_experiment(tmp_path):
             assert proc.poll() is None, f'experiment exited early ({proc.returncode})'
             assert time.monotonic() < deadline, 'the runs logged no episode in 240 s'
             time.sleep(0.5)
-        workers = [c for c in _children(proc.pid)
-                   if b'spawn_main' in pathlib.Path(f'/proc/{c}/cmdline').read_bytes()]
+        workers = [c for c, cmd in child_processes(proc.pid)
+                   if any('spawn_main' in part for part in cmd)]
         assert len(workers) == 2, workers
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
         deadline = time.monotonic() + 30
-        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        while any(process_alive(w) for w in workers) and time.monotonic() < deadline:
             time.sleep(0.2)
-        assert not any(_alive(w) for w in workers), 'workers outlived the killed experiment'
+        assert not any(process_alive(w) for w in workers), 'workers outlived the killed experiment'
         sizes = [p.stat().st_size for p in logs]
         time.sleep(2.0)
         assert [p.stat().st_size for p in logs] == sizes, 'the run logs still grow'
