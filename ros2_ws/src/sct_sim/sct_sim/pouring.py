@@ -60,6 +60,10 @@ class SimParams:
     start_yaw_range: float = 0.0
     """The upright thermos's start rotation about z is drawn from +-start_yaw_range (rad); at 0
     the thermos-tip frame starts parallel to the world frame."""
+    start_tilt_deg: float = 0.0
+    """The thermos starts tilted by this angle (deg) about world x, its opening turned towards
+    -y (towards the mug from the default start box); 0: upright.  Below 90, where the balls
+    start to roll out.  For diagnoses that start an episode near a pour."""
     settle_time: float = 0.3
     """Physics time after a reset, with the arm holding still, for the balls to settle (s)."""
     mug_friction: float | None = None
@@ -109,6 +113,9 @@ class SimParams:
         for name in ('mug_yaw_range', 'start_yaw_range', 'settle_time'):
             if not getattr(self, name) >= 0:
                 raise ValueError(f'{name} must be >= 0, got {getattr(self, name)}')
+        if not 0.0 <= self.start_tilt_deg < 90.0:
+            raise ValueError(f'start_tilt_deg must be in [0, 90) (the balls roll out from about '
+                             f'90 degrees), got {self.start_tilt_deg!r}')
         if not (np.isfinite(self.mug_scale) and 0.6 <= self.mug_scale <= 3.0):
             raise ValueError(f'mug_scale must be in [0.6, 3] (the balls fit the bore, the mug '
                              f'the table), got {self.mug_scale!r}')
@@ -278,7 +285,8 @@ class PouringSim:
         start_yaw = rng.uniform(-p.start_yaw_range, p.start_yaw_range) if p.start_yaw_range else 0.0
         mug = pin.SE3(_rot_z(mug_yaw), np.array([xy[0], xy[1], 0.0]))
         mug_tip = mug * self._mug_tip_local
-        start = pin.SE3(_rot_z(start_yaw), mug_tip.translation + offset)
+        tilt = pin.exp3(np.array([np.radians(p.start_tilt_deg), 0.0, 0.0]))
+        start = pin.SE3(tilt @ _rot_z(start_yaw), mug_tip.translation + offset)
         return mug, start
 
     def reset(self, seed: int | None = None) -> SimObservation:

@@ -161,3 +161,24 @@ def test_mug_scale_widens_the_simulated_mug_and_its_events_and_rejects_bad_value
     for bad in (0.5, float('nan'), 4.0):
         with pytest.raises(ValueError, match='mug_scale'):
             SimParams(mug_scale=bad)
+
+
+def test_start_tilt_starts_the_thermos_tilted_towards_the_mug_with_the_balls_in_it():
+    from sct_core import Outcome
+    from sct_sim.pouring import PouringSim, SimParams
+
+    params = SimParams(start_tilt_deg=75.0, start_offset_low=(0.0, 0.07, 0.09),
+                       start_offset_high=(0.0, 0.07, 0.09))
+    sim = PouringSim(params, np.random.default_rng(0))
+    obs = sim.reset(3)
+    axis = obs.tool_pose.rotation[:, 2]
+    assert np.degrees(np.arccos(axis[2])) == pytest.approx(75.0, abs=1.0)
+    assert axis[1] < -0.9   # the opening faces -y, the mug's side of the default start box
+    for _ in range(5):
+        obs = sim.step()
+    assert obs.ball_places == ("thermos", "thermos") and obs.events.outcome() == Outcome.NONE
+    upright = PouringSim(SimParams(), np.random.default_rng(0)).reset(3)
+    assert upright.tool_pose.rotation[2, 2] == pytest.approx(1.0, abs=1e-3)
+    for bad in (-1.0, 90.0, float('nan')):
+        with pytest.raises(ValueError, match='start_tilt_deg'):
+            SimParams(start_tilt_deg=bad)
