@@ -176,7 +176,7 @@ def test_start_tilt_starts_the_thermos_tilted_towards_the_mug_with_the_balls_in_
     assert axis[1] < -0.9   # the opening faces -y, the mug's side of the default start box
     for _ in range(5):
         obs = sim.step()
-    assert obs.ball_places == ("thermos", "thermos") and obs.events.outcome() == Outcome.NONE
+    assert obs.ball_places == ('thermos', 'thermos') and obs.events.outcome() == Outcome.NONE
     upright = PouringSim(SimParams(), np.random.default_rng(0)).reset(3)
     assert upright.tool_pose.rotation[2, 2] == pytest.approx(1.0, abs=1e-3)
     for bad in (-1.0, 90.0, float('nan')):
