@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from rlsct_testing import child_processes, process_alive
+from rlsct_testing import child_processes, process_alive, wait_for
 
 from sct_learner.config import SacConfig, TrainConfig, from_mapping, load_yaml, merged
 from sct_learner.episode_log import EpisodeLog, EpisodeRecord, read_log
@@ -173,20 +173,16 @@ def test_experiment_workers_die_with_a_killed_experiment(tmp_path):
         start_new_session=True)
     try:
         logs = [tmp_path / 'exp' / f'sct-shaped-s{s}' / 'episodes.jsonl' for s in (0, 1)]
-        deadline = time.monotonic() + 240
-        while not all(p.exists() and p.stat().st_size for p in logs):
-            assert proc.poll() is None, f'experiment exited early ({proc.returncode})'
-            assert time.monotonic() < deadline, 'the runs logged no episode in 240 s'
-            time.sleep(0.5)
+        wait_for(lambda: all(p.exists() and p.stat().st_size for p in logs)
+                 or proc.poll() is not None, 240, interval=0.5, what='an episode in both runs')
+        assert proc.poll() is None, f'experiment exited early ({proc.returncode})'
         workers = [c for c, cmd in child_processes(proc.pid)
                    if any('spawn_main' in part for part in cmd)]
         assert len(workers) == 2, workers
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
-        deadline = time.monotonic() + 30
-        while any(process_alive(w) for w in workers) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not any(process_alive(w) for w in workers), 'workers outlived the killed experiment'
+        wait_for(lambda: not any(process_alive(w) for w in workers), 30, interval=0.2,
+                 what='the workers to end with the killed experiment (they outlived it)')
         sizes = [p.stat().st_size for p in logs]
         time.sleep(2.0)
         assert [p.stat().st_size for p in logs] == sizes, 'the run logs still grow'
