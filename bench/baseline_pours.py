@@ -44,6 +44,9 @@ def parse_args(argv):
                    help="override of RL-Shaped's reward parameters")
     p.add_argument('--template-param', action='append', default=[], metavar='KEY=VALUE',
                    help="override of the twist template's parameters (linear_step, ...)")
+    p.add_argument('--sim-param', action='append', default=[], metavar='KEY=VALUE',
+                   help="override of the baselines' simulation (SimParams fields, e.g. "
+                        "ball_restitution=0.5)")
     p.add_argument('--noise', type=float, default=0.0,
                    help='standard deviation of Gaussian noise on every input from the move '
                         'onto the pour position on (inputs clipped to [-1, 1])')
@@ -117,8 +120,9 @@ def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     overrides = key_values_or_exit(args.reward_param, '--reward-param')
     template = key_values_or_exit(args.template_param, '--template-param')
+    sim = key_values_or_exit(args.sim_param, '--sim-param')
     backend = InProcessBackend('shaped', reward_overrides=overrides or None,
-                               template_parameters=template or None)
+                               template_parameters=template or None, sim_params=sim or None)
     near = backend.engine.reward.params.near_distance
     linear_step = float(backend.engine.template.parameters['linear_step'])
     rng = np.random.default_rng(args.noise_seed)
@@ -151,8 +155,8 @@ def main(argv=None):
         out.mkdir(parents=True, exist_ok=True)
         (out / 'pours.json').write_text(json.dumps(
             {'near_distance': near, 'rate': args.rate, 'reward_parameters': overrides,
-             'template_parameters': template, 'linear_step': linear_step, 'noise': args.noise,
-             'rows': rows}, indent=1))
+             'template_parameters': template, 'sim_parameters': sim, 'linear_step': linear_step,
+             'noise': args.noise, 'rows': rows}, indent=1))
     return 0
 
 

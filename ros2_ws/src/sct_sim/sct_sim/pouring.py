@@ -12,6 +12,7 @@ All poses are pinocchio SE3 in the world frame, which is the robot base frame.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import mujoco
@@ -71,6 +72,11 @@ class SimParams:
     pouring_scene.xml).  For studies of how the contact model decides spills."""
     thermos_friction: float | None = None
     """Sliding friction between a ball and the thermos; None keeps the model's (0.3)."""
+    ball_restitution: float | None = None
+    """The balls' coefficient of restitution in (0, 1): their direct solref keeps its stiffness
+    and takes the damping that gives it (MuJoCo's modelling guide, "Restitution"); None keeps
+    the model's (-80000, -28), about 0.85 as a ping-pong ball's.  For studies of how the
+    bounce decides pours."""
     mug_scale: float = 1.0
     """The mug widened by this factor about its axis (sct_sim.scene.scale_mug: the bore, the
     bottom, the handle's place; heights stay); 1 is the scene's 70 mm bore.  For studies of
@@ -119,6 +125,9 @@ class SimParams:
         if not (np.isfinite(self.mug_scale) and 0.6 <= self.mug_scale <= 3.0):
             raise ValueError(f'mug_scale must be in [0.6, 3] (the balls fit the bore, the mug '
                              f'the table), got {self.mug_scale!r}')
+        e = self.ball_restitution
+        if e is not None and not (np.isfinite(e) and 0.0 < e < 1.0):
+            raise ValueError(f'ball_restitution must be a number in (0, 1) or None, got {e!r}')
         for name in ('mug_friction', 'thermos_friction'):
             value = getattr(self, name)
             if value is not None and not (np.isfinite(value) and value > 0):
@@ -220,6 +229,7 @@ class PouringSim:
         self.model = spec.compile()
         self.index = scene_mod.SceneIndex(self.model)
         self._set_ball_friction()
+        self._set_ball_restitution()
         self.data = mujoco.MjData(self.model)
         self.kinematics = robot_mod.build_pinocchio_model(
             robot_mod.tool_placement_from_mujoco(self.model))
@@ -270,6 +280,17 @@ class PouringSim:
         values = [v for v in (mug, thermos) if v is not None]
         own = float(m.geom_friction[ix.ball_geoms[0], 0])
         m.geom_friction[ix.ball_geoms, 0] = min(values + [own])
+
+    def _set_ball_restitution(self) -> None:
+        """Apply ball_restitution: for a direct solref (-stiffness, -damping) restitution e
+        takes the damping 2 zeta sqrt(stiffness), zeta = -ln e / sqrt(pi^2 + ln^2 e)."""
+        e = self.params.ball_restitution
+        if e is None:
+            return
+        geoms = self.index.ball_geoms
+        stiffness = -float(self.model.geom_solref[geoms[0], 0])
+        zeta = -math.log(e) / math.hypot(math.pi, math.log(e))
+        self.model.geom_solref[geoms, 1] = -2.0 * zeta * math.sqrt(stiffness)
 
     # ------------------------------------------------------------------ episode
     def sample_scene(self) -> tuple[pin.SE3, pin.SE3]:

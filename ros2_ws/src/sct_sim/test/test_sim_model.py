@@ -182,3 +182,33 @@ def test_start_tilt_starts_the_thermos_tilted_towards_the_mug_with_the_balls_in_
     for bad in (-1.0, 90.0, float('nan')):
         with pytest.raises(ValueError, match='start_tilt_deg'):
             SimParams(start_tilt_deg=bad)
+
+
+def _rebound_ratio(sim, drop=0.3):
+    """Restitution of a ball dropped `drop` m onto the floor: sqrt(rebound height / drop)."""
+    m = sim.model
+    q = sim.index.ball_qpos[0]
+    data = mujoco.MjData(m)
+    data.qpos[q + 2] = scene.BALL_RADIUS + drop
+    mujoco.mj_forward(m, data)
+    heights = []
+    for _ in range(1500):   # 1.5 s: the fall, the first bounce and its top
+        mujoco.mj_step(m, data)
+        heights.append(data.qpos[q + 2])
+    heights = np.array(heights)
+    first = int(np.argmin(heights[:600]))
+    return float(np.sqrt((heights[first:].max() - scene.BALL_RADIUS) / drop))
+
+
+def test_ball_restitution_sets_how_high_a_dropped_ball_bounces_and_rejects_bad_values():
+    from sct_sim.pouring import PouringSim, SimParams
+
+    rng = np.random.default_rng(0)
+    assert _rebound_ratio(PouringSim(SimParams(), rng)) == pytest.approx(0.85, abs=0.03)
+    for e in (0.3, 0.5):
+        sim = PouringSim(SimParams(ball_restitution=e), rng)
+        assert _rebound_ratio(sim) == pytest.approx(e, abs=0.05)
+        assert sim.model.geom_solref[sim.index.ball_geoms, 0].tolist() == [-80000.0, -80000.0]
+    for bad in (0.0, 1.0, -0.2, float('nan')):
+        with pytest.raises(ValueError, match='ball_restitution'):
+            SimParams(ball_restitution=bad)
