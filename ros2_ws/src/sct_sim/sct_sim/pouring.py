@@ -289,6 +289,10 @@ class PouringSim:
             return
         geoms = self.index.ball_geoms
         stiffness = -float(self.model.geom_solref[geoms[0], 0])
+        if not stiffness > 0:
+            raise ValueError(f'ball_restitution {e} needs the balls\' direct solref (-stiffness, '
+                             f'-damping); the model has solref '
+                             f'{self.model.geom_solref[geoms[0]].tolist()}')
         zeta = -math.log(e) / math.hypot(math.pi, math.log(e))
         self.model.geom_solref[geoms, 1] = -2.0 * zeta * math.sqrt(stiffness)
 
