@@ -335,6 +335,10 @@ class SctEngine:
                                   self._prev_pose, tool_pose, scene)
         terminated = outcome in TERMINAL
         truncated = outcome in TRUNCATING
+        if outcome == Outcome.SPILL and events is not None and events.timeout:
+            # A robot that lets a spilled episode run on (sct_sim's SimParams.
+            # spill_ends_episode) ends it at its step limit: cut short there, not by the spill.
+            terminated, truncated = False, True
         self._done = terminated or truncated
         self._state = new
         return Evaluation(new.name, prev_state.name, math.nan if d_now is None else d_now,

@@ -22,7 +22,9 @@ the two produce the same transitions.
   clearance filter).
 - Observation: the thermos-tip pose in the mug-tip frame, [x, y, z, rotation vector] (float32).
 - ``terminated``: success, spill or collision; ``truncated``: the robot's step limit
-  (SimParams.max_steps in the sim).  They are never both true.
+  (SimParams.max_steps in the sim), also where a spill let the episode run on to it
+  (SimParams.spill_ends_episode False; the outcome is then the spill).  They are never both
+  true.
 
     env = SctGymEnv.in_process('sct-shaped', seed=0)     # passes SB3's check_env
     obs, info = env.reset(seed=1)

@@ -77,6 +77,13 @@ class SimParams:
     and takes the damping that gives it (MuJoCo's modelling guide, "Restitution"); None keeps
     the model's (-80000, -28), about 0.85 as a ping-pong ball's.  For studies of how the
     bounce decides pours."""
+    spill_ends_episode: bool = True
+    """A spill ends the episode (True), or the episode runs on to a collision or the step limit
+    and ends there as a spill (False: a spilled episode cannot succeed any more).  The paper
+    ends an episode early only on a collision ("In the event of collision with the table or
+    target mug, the episode is terminated", Section VI); a spill that ends the episode lets a
+    learner stop an episode whose future it values below zero (the entropy term of SAC's soft
+    value).  For studies of how the end of an episode decides what is learned."""
     mug_scale: float = 1.0
     """The mug widened by this factor about its axis (sct_sim.scene.scale_mug: the bore, the
     bottom, the handle's place; heights stay); 1 is the scene's 70 mm bore.  For studies of
@@ -125,6 +132,9 @@ class SimParams:
         if not (np.isfinite(self.mug_scale) and 0.6 <= self.mug_scale <= 3.0):
             raise ValueError(f'mug_scale must be in [0.6, 3] (the balls fit the bore, the mug '
                              f'the table), got {self.mug_scale!r}')
+        if not isinstance(self.spill_ends_episode, (bool, np.bool_)):
+            raise ValueError(f'spill_ends_episode must be true or false, got '
+                             f'{self.spill_ends_episode!r}')
         e = self.ball_restitution
         if e is not None and not (np.isfinite(e) and 0.0 < e < 1.0):
             raise ValueError(f'ball_restitution must be a number in (0, 1) or None, got {e!r}')
@@ -351,6 +361,8 @@ class PouringSim:
         self._events = Events()
         self._detail = ''
         self._done = False
+        self._spilled = ''
+        """What set the spill flag, while a spilled episode runs on (spill_ends_episode False)."""
         self._clearance_step = self.controller.clearance_report
         self._last = self._observe(False)
         return self._last
@@ -479,15 +491,26 @@ class PouringSim:
         flags = EventFlags()
         for _ in range(int(ticks)):
             flags = self._tick()
+            if not p.spill_ends_episode and (flags.spill or self._spilled):
+                # The episode runs on; the first spill is kept for its end, and it can no
+                # longer succeed (a ball is out).
+                self._spilled = self._spilled or flags.detail
+                flags.spill = flags.success = False
+                if not flags.collision:
+                    flags.detail = ''
             self._time += self._tick_dt
             self._ticks_in_step += 1
             if flags.terminal:
                 break
         timeout = (bool(p.max_steps) and self._step >= p.max_steps and not flags.terminal
                    and self._ticks_in_step >= p.ticks_per_step)
+        ended = flags.terminal or timeout
+        spilled = bool(self._spilled) and ended
         self._events = Events(success=flags.success, collision=flags.collision,
-                              spill=flags.spill, timeout=timeout)
+                              spill=flags.spill or spilled, timeout=timeout)
         details = [flags.detail] if flags.detail else []
+        if spilled and self._spilled != flags.detail:
+            details.insert(0, self._spilled)
         if timeout:
             details.append(f'step limit {p.max_steps} reached')
         if self._target_check.reason:
@@ -495,7 +518,7 @@ class PouringSim:
         if self._clearance_step.active:
             details.append(self._clearance_step.describe())
         self._detail = '; '.join(details)
-        self._done = flags.terminal or timeout
+        self._done = ended
         self._last = self._observe(not self._target_check.accepted)
         if self._done:
             self._last = dataclasses.replace(self._last, balls_report=tuple(self.tracer.report()))

@@ -113,6 +113,30 @@ def test_tilting_early_spills_without_the_sct_and_cannot_with_it():
     assert info['outcome'] == 'none' and info['ball_places'] == ('thermos', 'thermos')
 
 
+def test_a_spill_can_leave_the_episode_running_to_its_step_limit():
+    """SimParams.spill_ends_episode False: the spill of tilt_early is reported when the
+    episode ends at its step limit, which cuts it short (truncated) rather than ending it."""
+    env = SctGymEnv.in_process('shaped', sim_params={'spill_ends_episode': False,
+                                                     'max_steps': 40})
+    env.reset(seed=5)
+    a = np.zeros(6)
+    a[3] = 1.0
+    steps = []
+    while True:
+        _, _, terminated, truncated, info = env.step(a if len(steps) < 25 else np.zeros(6))
+        steps.append((terminated, truncated, info['outcome']))
+        if terminated or truncated:
+            break
+    assert len(steps) == 40, steps
+    assert all(s == (False, False, 'none') for s in steps[:-1])
+    assert steps[-1] == (False, True, 'spill'), info['detail']
+    assert 'outside' in info['ball_places']
+    assert 'step limit 40 reached' in info['detail'] and 'ball' in info['detail']
+    assert info['reward_terms']['terminal'] == 0.0            # Eq. 9: nothing for a spill
+    with pytest.raises(ValueError, match="spill_ends_episode must be true or false, got 'no'"):
+        SctGymEnv.in_process('shaped', sim_params={'spill_ends_episode': 'no'})
+
+
 def drive_down(env, seed, steps=20):
     env.reset(seed=seed)
     acted = set()
