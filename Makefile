@@ -21,7 +21,7 @@ WS_INPUTS := $(shell find $(WS)/src -name package.xml -o -name setup.py -o -name
                -o -path '*/config/*.yaml' -o -path '*/models/*.xml' -o -path '*/launch/*.py' 2>/dev/null)
 
 .PHONY: setup test train fuzz lock bench-engine bench-sim bench-graph bench-record \
-	bench-learning bench-fig5 bench-demos bench-envelope clean
+	bench-learning bench-fig5 bench-demos bench-envelope bench-safety clean
 
 setup: $(VENV)/.installed $(WS)/install/.built osmesa
 
@@ -76,6 +76,13 @@ fuzz: setup
 	export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 1 ))}
 	export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 	python tools/fuzz.py $(FUZZ_ARGS)
+
+# Uniformly random actions through the SCT (tools/random_safety.py;
+# tests/test_random_actions_safety.py is the short form in `make test`): DESIGN.md's
+# >= 20,000 steps without a collision, four seeds in parallel, a few minutes on 2 cores.
+SAFETY_ARGS ?= --seeds 0,1,2,3 --steps 5000
+bench-safety: setup
+	$(ENV); python tools/random_safety.py $(SAFETY_ARGS)
 
 # Regenerate constraints.txt from the current venv after changing requirements.txt.
 lock: $(VENV)/.installed
