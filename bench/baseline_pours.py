@@ -12,11 +12,14 @@ and the sums of the tilt and near-bonus terms of Eq. 6-8 over the pour.
 
 With `--noise SD` every input gets Gaussian noise of that standard deviation from the move
 onto the pour position on (a stochastic policy's exploration at the spot), and
-`--template-param linear_step=M` sets the twist's translation per step at full input.
+`--template-param linear_step=M` sets the twist's translation per step at full input;
+`--sim-param K=V` changes a field of the simulation (sct_sim.pouring.SimParams), as
+`python -m sct_learner.experiment` does.
 
     python bench/baseline_pours.py --seeds 8 --out bench/results/baseline_pours
     python bench/baseline_pours.py --reward-param near_distance=0.04
     python bench/baseline_pours.py --noise 0.2 --template-param linear_step=0.01
+    python bench/baseline_pours.py --sim-param ball_restitution=0.5
 """
 from __future__ import annotations
 
