@@ -435,3 +435,10 @@ def test_agreed_interface_for_the_other_packages():
     e.reset(H, sc)
     r = e.step(H, (0.0, 0.0, 0.0), sc, events=E(timeout=True))
     assert r.truncated and not r.terminated and r.outcome == 'timeout'
+    # A spill reported with the step limit (the robot let the spilled episode run on): the
+    # spill is the outcome, the limit cut the episode short; a spill alone ends it.
+    for events, ended in ((E(spill=True, timeout=True), (False, True)),
+                          (E(spill=True), (True, False))):
+        e.reset(H, sc)
+        r = e.step(H, (0.0, 0.0, 0.0), sc, events=events)
+        assert (r.outcome, (r.terminated, r.truncated)) == ('spill', ended), events
