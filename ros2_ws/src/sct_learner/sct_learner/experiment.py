@@ -347,6 +347,16 @@ def planned_runs(args, out: pathlib.Path) -> list:
 
 
 def main(argv=None):
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        # Every run checkpoints as it goes and the command resumes them: say so, no traceback.
+        print('\nexperiment: interrupted; the runs keep their checkpoints: run the same command '
+              'again to continue', file=sys.stderr, flush=True)
+        return 130
+
+
+def _main(argv):
     from rclpy.utilities import remove_ros_args
     args = parse_args(remove_ros_args(sys.argv if argv is None else argv)[1:])
     out = pathlib.Path(args.out)

@@ -161,6 +161,28 @@ def test_experiment_demonstrations_record_the_stand_ins_unsteadiness(capsys):
         assert named in capsys.readouterr().err
 
 
+def test_ctrl_c_stops_an_experiment_with_how_to_continue(capsys, tmp_path):
+    """Ctrl-C (a KeyboardInterrupt in the main thread) during a single-job run: exit code 130,
+    a line saying how to continue instead of a traceback, the finished episodes logged."""
+    import _thread
+    import threading
+    from sct_learner.experiment import main
+    log = tmp_path / 'exp' / 'sct-shaped-s0' / 'episodes.jsonl'
+
+    def interrupt():
+        wait_for(lambda: log.exists() and log.stat().st_size, 120, interval=0.1,
+                 what='the first episode')
+        _thread.interrupt_main()
+    threading.Thread(target=interrupt, daemon=True).start()
+    code = main(['experiment', '--conditions', 'sct-shaped', '--seeds', '0', '--episodes', '50',
+                 '--jobs', '1', '--out', str(tmp_path / 'exp')])
+    assert code == 130
+    err = capsys.readouterr().err
+    assert 'experiment: interrupted; the runs keep their checkpoints' in err
+    assert 'Traceback' not in err
+    assert 1 <= len(read_log(log)) < 50
+
+
 def test_experiment_workers_die_with_a_killed_experiment(tmp_path):
     """Two runs side by side; the experiment is killed outright (no cleanup of its own): its
     workers must not go on training on their own into the run folders."""
