@@ -183,7 +183,10 @@ class SctGymEnv(gym.Env):
             summary = {
                 'episode': self.episode, 'outcome': t.outcome if t.outcome != 'none' else 'aborted',
                 'return': self._return, 'length': self._step,
-                'spill': t.outcome == 'spill', 'collision': t.outcome == 'collision',
+                # A spill also where a collision ended the episode after it (a sim that lets
+                # a spilled episode run on, or both in one tick): the episode did both.
+                'spill': t.outcome == 'spill' or bool(t.info.get('robot_spill')),
+                'collision': t.outcome == 'collision',
                 'steps_in_state': dict(self._states), 'constraint_counts': dict(self._constraints),
                 'intervention_steps': self._person_steps}
             if t.detail:
@@ -277,6 +280,7 @@ class InProcessBackend:
         t.info = {'previous_state': evaluation.previous_state, 'step': obs.step,
                   'ball_places': obs.ball_places,
                   'target_rejected': obs.target_rejected, 'action_clamped': bool(plan.clamped),
+                  'robot_spill': bool(obs.events.spill),
                   'clearance_action': obs.clearance.action,
                   'clearance_detail': obs.clearance.describe()}
         t.detail = obs.detail

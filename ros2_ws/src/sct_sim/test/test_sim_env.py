@@ -133,6 +133,18 @@ def test_a_spill_can_leave_the_episode_running_to_its_step_limit():
     assert 'outside' in info['ball_places']
     assert 'step limit 40 reached' in info['detail'] and 'ball' in info['detail']
     assert info['reward_terms']['terminal'] == 0.0            # Eq. 9: nothing for a spill
+    assert info['sct_episode']['spill'] and not info['sct_episode']['collision']
+    # Driven down into the table after the spill: the episode ends there, a collision and a
+    # spill both.
+    env.reset(seed=5)
+    for step in range(40):
+        a = np.zeros(6)
+        a[3 if step < 25 else 2] = 1.0 if step < 25 else -1.0
+        _, _, terminated, truncated, info = env.step(a)
+        if terminated or truncated:
+            break
+    assert (info['outcome'], terminated) == ('collision', True), info['detail']
+    assert info['sct_episode']['spill'] and info['sct_episode']['collision']
     with pytest.raises(ValueError, match="spill_ends_episode must be true or false, got 'no'"):
         SctGymEnv.in_process('shaped', sim_params={'spill_ends_episode': 'no'})
 
