@@ -164,6 +164,9 @@ def test_experiment_demonstrations_record_the_stand_ins_unsteadiness(capsys):
 def test_ctrl_c_stops_an_experiment_with_how_to_continue(capsys, tmp_path):
     """Ctrl-C (a KeyboardInterrupt in the main thread) during a single-job run: exit code 130,
     a line saying how to continue instead of a traceback, the finished episodes logged."""
+    # A suite started in the background inherits SIGINT ignored, and interrupt_main() then
+    # does nothing: give the test the handler an interactive shell gives the command.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     import _thread
     import threading
     from sct_learner.experiment import main
@@ -174,8 +177,11 @@ def test_ctrl_c_stops_an_experiment_with_how_to_continue(capsys, tmp_path):
                  what='the first episode')
         _thread.interrupt_main()
     threading.Thread(target=interrupt, daemon=True).start()
-    code = main(['experiment', '--conditions', 'sct-shaped', '--seeds', '0', '--episodes', '50',
-                 '--jobs', '1', '--out', str(tmp_path / 'exp')])
+    try:
+        code = main(['experiment', '--conditions', 'sct-shaped', '--seeds', '0',
+                     '--episodes', '50', '--jobs', '1', '--out', str(tmp_path / 'exp')])
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert code == 130
     err = capsys.readouterr().err
     assert 'experiment: interrupted; the runs keep their checkpoints' in err
