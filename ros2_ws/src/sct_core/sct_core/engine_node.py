@@ -64,6 +64,9 @@ PARAMETERS = tuple(Param(*p) for p in (
                          '(lock-step)'),
     ('response_timeout', 5.0, 'steady seconds to wait for the robot to answer a target'),
     ('reset_timeout', 10.0, 'seconds to wait for /robot/reset'),
+    ('reset_retry', 2.0, 'seconds without any answer from /robot/reset before the request '
+                         'is sent again (a response can be lost while the robot has not yet '
+                         'discovered the engine; 0: never)'),
     ('max_steps', 0, 'truncate episodes after this many steps (0: robot timeout flag only)'),
     ('base_frame', 'base', 'frame_id of targets when the robot state gives none'),
     ('template_overrides', '', 'YAML mapping overriding template parameters'),
@@ -123,9 +126,12 @@ class SctEngineNode(Node):
         self.step_period = values['step_period']
         self.response_timeout = values['response_timeout']
         self.reset_timeout = values['reset_timeout']
+        self.reset_retry = values['reset_retry']
         self.base_frame = values['base_frame']
         if self.step_period < 0.0 or not self.response_timeout > 0.0:
             raise ValueError('step_period must be >= 0 and response_timeout > 0')
+        if not self.reset_retry >= 0.0:
+            raise ValueError(f'reset_retry must be >= 0 (0: never), not {self.reset_retry}')
 
         self._lock = threading.RLock()
         self._episode = None
@@ -345,6 +351,52 @@ class SctEngineNode(Node):
 
     # ---- reset
 
+    def _call_robot_reset(self, episode, seed):
+        """The robot's answer to a reset, or None when none came within reset_timeout.
+
+        A service whose side of discovery has not yet matched the engine's response reader
+        drops its response (Fast DDS waits 100 ms for the match): while nothing at all has
+        answered, the same request goes again every reset_retry seconds.  Robots answer a
+        repeated request of an episode that has not stepped as they did the first (the sim
+        node does; the bridge answers that a reset is in progress).  The first success is
+        taken; failures count only once every request has answered.
+        """
+        answered = threading.Event()
+        futures = []
+
+        def send():
+            future = self._reset_client.call_async(ResetRobot.Request(episode=episode, seed=seed))
+            future.add_done_callback(lambda _: answered.set())
+            futures.append(future)
+
+        send()
+        start = time.monotonic()
+        deadline = start + self.reset_timeout
+        while True:
+            answered.clear()   # before looking: an answer after the look sets it again
+            now = time.monotonic()
+            done = [f for f in futures if f.done()]
+            ok = [f.result() for f in done if f.result() is not None and f.result().success]
+            if ok or (done and len(done) == len(futures)) or now >= deadline:
+                break
+            wait_until = deadline
+            if not done and self.reset_retry > 0.0:
+                retry_at = start + len(futures) * self.reset_retry
+                if now >= retry_at:
+                    self.get_logger().warning(
+                        f'episode {episode}: /robot/reset has not answered in '
+                        f'{now - start:.1f} s; sending the request again')
+                    send()
+                    continue
+                wait_until = min(deadline, retry_at)
+            answered.wait(max(0.0, wait_until - now))
+        for f in futures:
+            if not f.done():
+                self._reset_client.remove_pending_request(f)
+        if ok:
+            return ok[0]
+        return done[0].result() if done else None
+
     def _on_reset(self, request, response):
         with self._lock:
             # Until the robot has reset, nothing of the old or the new episode is applied.
@@ -366,17 +418,12 @@ class SctEngineNode(Node):
             response.success = False
             response.message = 'nothing subscribes to /robot/target_pose'
             return response
-        done = threading.Event()
-        future = self._reset_client.call_async(
-            ResetRobot.Request(episode=request.episode, seed=request.seed))
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(self.reset_timeout):
-            future.cancel()
+        robot = self._call_robot_reset(request.episode, request.seed)
+        if robot is None:
             response.success = False
             response.message = f'/robot/reset did not answer within {self.reset_timeout} s'
             return response
-        robot = future.result()
-        if robot is None or not robot.success:
+        if not robot.success:
             response.success = False
             response.message = f'/robot/reset failed: {robot.message if robot else "no result"}'
             return response

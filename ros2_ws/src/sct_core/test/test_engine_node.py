@@ -306,6 +306,32 @@ def test_streaming_robot_steps_on_its_clock_and_an_event_ends_the_step(graph):
     assert 'episode 1 ended after 3 steps: collision (robot: thermos touched mug)' in log, log
 
 
+def test_a_reset_request_the_robot_leaves_unanswered_is_sent_again(graph):
+    """A robot's response can be lost while its side of discovery lags (Fast DDS drops it
+    after 100 ms): the engine sends the request again after reset_retry and takes the answer
+    to the repeat; with reset_retry 0 the same robot makes the reset fail."""
+    learner, start = graph
+    _, engine = start(robot_args=('--hold-first-reset',),
+                      engine_args=('-p', 'reset_retry:=1.0', '-p', 'reset_timeout:=8.0'))
+    began = time.monotonic()
+    r = learner.reset(1, seed=3)
+    assert r.success, r.message
+    assert time.monotonic() - began < 6.0
+    assert r.initial_status.episode == 1 and r.initial_status.step == 0
+    wait_for(lambda: 'sending the request again' in engine.output(), 5.0, what='the warning')
+    learner.act(1, 0, (0.2, 0.0, 0.0))
+    assert not learner.status(1, 0).terminated
+
+
+def test_without_the_retry_an_unanswered_reset_fails_with_the_reason(graph):
+    learner, start = graph
+    start(robot_args=('--hold-first-reset',),
+          engine_args=('-p', 'reset_retry:=0.0', '-p', 'reset_timeout:=3.0'))
+    r = learner.reset(1)
+    assert not r.success
+    assert r.message == '/robot/reset did not answer within 3.0 s'
+
+
 def test_bad_template_stops_the_node(processes):
     node = processes([executable('sct_core', 'sct_engine'), '--ros-args', '-p',
                       'template:=no_such'], 'sct_engine')
@@ -317,16 +343,20 @@ def test_bad_template_stops_the_node(processes):
 
 # ----------------------------------------------------------------------------------------
 # Test fixture, run as `python test_engine_node.py --robot [--mute-after N] [--stream]
-# [--collide-at N]`: a kinematic robot standing in for the sim / hardware bridge.  It answers
-# each target with one state (lock-step), or with --stream publishes a state every 10 ms
-# (stamped with its clock) carrying the latest target; with --collide-at N it reports a
-# collision at the N-th target and from then on repeats that state, as the sim holds after
-# an episode's end.
+# [--collide-at N] [--hold-first-reset]`: a kinematic robot standing in for the sim / hardware
+# bridge.  It answers each target with one state (lock-step), or with --stream publishes a
+# state every 10 ms (stamped with its clock) carrying the latest target; with --collide-at N
+# it reports a collision at the N-th target and from then on repeats that state, as the sim
+# holds after an episode's end; with --hold-first-reset its first reset request is answered
+# only after 60 s (a response the engine never gets), the others at once.
 
 def robot_main(argv):
+    import time
+
     import rclpy
     from geometry_msgs.msg import Pose, PoseStamped
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sct_msgs.msg import RobotState
@@ -335,6 +365,7 @@ def robot_main(argv):
     mute_after = int(argv[argv.index('--mute-after') + 1]) if '--mute-after' in argv else None
     stream = '--stream' in argv
     collide_at = int(argv[argv.index('--collide-at') + 1]) if '--collide-at' in argv else None
+    hold_first_reset = '--hold-first-reset' in argv
 
     def make_pose(p):
         m = Pose()
@@ -349,7 +380,9 @@ def robot_main(argv):
             self.episode, self.step, self.tool = 0, 0, make_pose(START)
             self.pub = self.create_publisher(RobotState, '/robot/state', qos)
             self.create_subscription(PoseStamped, '/robot/target_pose', self.on_target, qos)
-            self.create_service(ResetRobot, '/robot/reset', self.on_reset)
+            self.create_service(ResetRobot, '/robot/reset', self.on_reset,
+                                callback_group=ReentrantCallbackGroup())
+            self.resets = 0
             self.target_stamp = None
             self.final = None   # the state repeated after a collision
             if stream:
@@ -366,6 +399,11 @@ def robot_main(argv):
             return s
 
         def on_reset(self, request, response):
+            self.resets += 1
+            if hold_first_reset and self.resets == 1:
+                held_until = time.monotonic() + 60.0
+                while rclpy.ok() and time.monotonic() < held_until:
+                    time.sleep(0.05)
             self.episode, self.step, self.tool = request.episode, 0, make_pose(START)
             self.target_stamp = self.final = None
             response.success = True
@@ -394,7 +432,7 @@ def robot_main(argv):
     rclpy.init()
     node = KinematicRobot()
     try:
-        rclpy.spin(node)
+        rclpy.spin(node, MultiThreadedExecutor(num_threads=2) if hold_first_reset else None)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
