@@ -371,31 +371,31 @@ class SctEngineNode(Node):
 
         send()
         start = time.monotonic()
-        deadline = start + self.reset_timeout
         while True:
             answered.clear()   # before looking: an answer after the look sets it again
-            now = time.monotonic()
-            done = [f for f in futures if f.done()]
-            ok = [f.result() for f in done if f.result() is not None and f.result().success]
-            if ok or (done and len(done) == len(futures)) or now >= deadline:
+            waited = time.monotonic() - start
+            answers = [f.result() for f in futures if f.done()]
+            success = next((a for a in answers if a is not None and a.success), None)
+            if (success is not None or len(answers) == len(futures)
+                    or waited >= self.reset_timeout):
                 break
-            wait_until = deadline
-            if not done and self.reset_retry > 0.0:
-                retry_at = start + len(futures) * self.reset_retry
-                if now >= retry_at:
+            wake = self.reset_timeout
+            if not answers and self.reset_retry > 0.0:
+                retry_at = len(futures) * self.reset_retry
+                if waited >= retry_at:
                     self.get_logger().warning(
-                        f'episode {episode}: /robot/reset has not answered in '
-                        f'{now - start:.1f} s; sending the request again')
+                        f'episode {episode}: /robot/reset has not answered in {waited:.1f} s; '
+                        'sending the request again')
                     send()
                     continue
-                wait_until = min(deadline, retry_at)
-            answered.wait(max(0.0, wait_until - now))
+                wake = min(wake, retry_at)
+            answered.wait(wake - waited)
         for f in futures:
             if not f.done():
                 self._reset_client.remove_pending_request(f)
-        if ok:
-            return ok[0]
-        return done[0].result() if done else None
+        if success is not None:
+            return success
+        return answers[0] if answers else None
 
     def _on_reset(self, request, response):
         with self._lock:
@@ -425,7 +425,7 @@ class SctEngineNode(Node):
             return response
         if not robot.success:
             response.success = False
-            response.message = f'/robot/reset failed: {robot.message if robot else "no result"}'
+            response.message = f'/robot/reset failed: {robot.message}'
             return response
         state = robot.initial_state
         try:
