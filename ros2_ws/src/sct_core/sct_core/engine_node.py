@@ -143,6 +143,7 @@ class SctEngineNode(Node):
         self._frame_id = self.base_frame
         self._last_state_key = None
         self._reset_state_key = None
+        self._answered_reset = None  # (request_id, response) of the latest reset with an id
         self._state_interval_ns = 0  # robot time between the last two accepted states
         self._step_period_ns = int(round(self.step_period * 1e9))
         self._last_target_ns = 0
@@ -398,6 +399,25 @@ class SctEngineNode(Node):
         return answers[0] if answers else None
 
     def _on_reset(self, request, response):
+        if request.request_id:
+            with self._lock:
+                answered = self._answered_reset
+            if answered is not None and answered[0] == request.request_id:
+                # A resend by a caller that did not get the answer: the episode is not started
+                # again (nor aborted, should its first steps have come in meanwhile).
+                first = answered[1]
+                response.success, response.message = first.success, first.message
+                response.initial_status = first.initial_status
+                self.get_logger().info(f'episode {request.episode}: reset request '
+                                       f'{request.request_id:#x} resent, answered again')
+                return response
+        self._reset(request, response)
+        if request.request_id:
+            with self._lock:
+                self._answered_reset = (request.request_id, response)
+        return response
+
+    def _reset(self, request, response):
         with self._lock:
             # Until the robot has reset, nothing of the old or the new episode is applied.
             self._episode = None

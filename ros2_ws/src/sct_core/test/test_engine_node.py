@@ -69,8 +69,9 @@ class Learner:
         wait_for(lambda: self.action_pub.get_subscription_count() > 0
                  and self.state_pub.get_subscription_count() > 0, timeout, what='engine topics')
 
-    def reset(self, episode, seed=0, timeout=20.0):
-        future = self.reset_client.call_async(ResetEpisode.Request(episode=episode, seed=seed))
+    def reset(self, episode, seed=0, timeout=20.0, request_id=0):
+        future = self.reset_client.call_async(
+            ResetEpisode.Request(episode=episode, seed=seed, request_id=request_id))
         wait_for(future.done, timeout, what=f'reset of episode {episode}')
         return future.result()
 
@@ -332,6 +333,34 @@ def test_without_the_retry_an_unanswered_reset_fails_with_the_reason(graph):
     assert r.message == '/robot/reset did not answer within 3.0 s'
 
 
+def test_a_resent_reset_request_is_answered_again_without_a_second_reset(graph):
+    """A caller that lost the answer sends the same request_id again: it gets the first
+    answer, the robot is not reset again and the episode that has begun to step goes on; a
+    new request_id starts the episode again."""
+    learner, start = graph
+    _, engine = start()
+    first = learner.reset(1, seed=3, request_id=77)
+    assert first.success and first.message == 'episode 1: kinematic robot, seed 3, reset 1'
+    learner.act(1, 0, (0.2, 0.0, 0.0))
+    assert not learner.status(1, 0).terminated
+    again = learner.reset(1, seed=3, request_id=77)
+    assert (again.success, again.message) == (first.success, first.message)
+    assert list(again.initial_status.observation) == list(first.initial_status.observation)
+    assert 'reset request 0x4d resent, answered again' in engine.output()
+    learner.act(1, 1, (0.2, 0.0, 0.0))
+    s = learner.status(1, 1)
+    assert not s.terminated and s.messages_dropped == 0
+    anew = learner.reset(1, seed=3, request_id=78)
+    assert anew.success and anew.message == 'episode 1: kinematic robot, seed 3, reset 2'
+    learner.act(1, 0, (0.2, 0.0, 0.0))   # the new start steps from 0 again
+
+    def step0():
+        with learner.lock:
+            return [x for x in learner.statuses if x.episode == 1 and x.step == 0]
+    wait_for(lambda: len(step0()) == 2, 10.0, what='step 0 of the episode started again')
+    assert not step0()[1].terminated
+
+
 def test_bad_template_stops_the_node(processes):
     node = processes([executable('sct_core', 'sct_engine'), '--ros-args', '-p',
                       'template:=no_such'], 'sct_engine')
@@ -407,7 +436,7 @@ def robot_main(argv):
             self.episode, self.step, self.tool = request.episode, 0, make_pose(START)
             self.target_stamp = self.final = None
             response.success = True
-            response.message = f'kinematic robot, seed {request.seed}'
+            response.message = f'kinematic robot, seed {request.seed}, reset {self.resets}'
             response.initial_state = self.state()
             self.pub.publish(response.initial_state)   # also on the topic, as a sim may do
             return response
