@@ -148,6 +148,10 @@ class TrainConfig:
     """Seconds to wait for the status answering an action before declaring the graph silent."""
     reset_timeout: float = 60.0
     """Seconds to wait for /sct/reset_episode to answer."""
+    reset_retry: float = 2.0
+    """Seconds without an answer from /sct/reset_episode before the same request goes again
+    (then twice as long each time); 0 = never.  The engine answers a resend without a second
+    reset."""
     outcome_timeout: float = 0.0
     """Seconds to wait for an operator's judgment; 0 = wait for ever (reminding the operator)."""
     feedback: str = 'sim'
@@ -177,6 +181,8 @@ class TrainConfig:
         for name in ('step_timeout', 'reset_timeout'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'{name} must be positive, got {getattr(self, name)}')
+        if not self.reset_retry >= 0:
+            raise ValueError(f'reset_retry must be >= 0 (0: never), got {self.reset_retry}')
         return self
 
     def episode_seed(self, episode: int) -> int:

@@ -6,6 +6,7 @@ engine (no subscriber on /sct/action, no /sct/reset_episode), the robot (no publ
 """
 from __future__ import annotations
 
+import secrets
 import time
 from typing import Optional
 
@@ -58,7 +59,8 @@ class GraphBackend:
     def __init__(self, node: Node, n_inputs: int, step_timeout: float = 10.0,
                  reset_timeout: float = 60.0, feedback: str = 'sim',
                  outcome_timeout: float = 0.0, remind_every: float = 15.0,
-                 condition: str = 'sct-shaped', recorder: str = 'sct_recorder'):
+                 condition: str = 'sct-shaped', recorder: str = 'sct_recorder',
+                 reset_retry: float = 2.0):
         from sct_core.rewards import make_reward
         self.recorder = recorder
         """Node name of the bag recorder waited for when it runs (empty: never wait)."""
@@ -68,6 +70,10 @@ class GraphBackend:
         self.n_inputs = n_inputs
         self.step_timeout = step_timeout
         self.reset_timeout = reset_timeout
+        if not reset_retry >= 0.0:
+            raise ValueError(f'reset_retry must be >= 0 (0: never), not {reset_retry}')
+        self.reset_retry = reset_retry
+        """Seconds without an answer before the reset request is sent again (0: never)."""
         self.feedback = feedback
         self.outcome_timeout = outcome_timeout
         self.remind_every = remind_every
@@ -256,18 +262,45 @@ class GraphBackend:
         self.engaged = False
         return None
 
+    def _call_reset(self, request):
+        """The engine's answer to ``request``.  A service answer is lost when the server's side
+        of discovery has not yet matched the caller's response reader (Fast DDS waits 100 ms
+        for the match, rmw_fastrtps#467): while nothing has answered, the same request (same
+        ``request_id``, which the engine answers again without a second reset) goes again
+        after ``reset_retry`` seconds, then after twice as long each time."""
+        futures = [self.reset_client.call_async(request)]
+        start = time.monotonic()
+        resend_at = self.reset_retry
+        try:
+            while True:
+                answered = next((f for f in futures if f.done()), None)
+                if answered is not None:
+                    return answered.result()
+                waited = time.monotonic() - start
+                if waited >= self.reset_timeout:
+                    raise GraphError(f'/sct/reset_episode did not answer episode '
+                                     f'{request.episode} within {self.reset_timeout:.0f} s: '
+                                     f'{self.diagnose()}')
+                if self.reset_retry > 0.0 and waited >= resend_at:
+                    self.node.get_logger().warning(
+                        f'episode {request.episode}: /sct/reset_episode has not answered in '
+                        f'{waited:.1f} s; sending the request again')
+                    futures.append(self.reset_client.call_async(request))
+                    resend_at *= 2.0
+                self.executor.spin_once(timeout_sec=0.05)
+        finally:
+            for f in futures:
+                if not f.done():
+                    self.reset_client.remove_pending_request(f)
+
     def reset(self, episode: int, seed: Optional[int]) -> Transition:
         self.wait_for_graph(self.reset_timeout)
         self.episode = episode
         self._statuses.clear()
         self._outcomes.pop(episode, None)
-        request = ResetEpisode.Request(episode=episode, seed=-1 if seed is None else int(seed))
-        future = self.reset_client.call_async(request)
-        if not self._spin_until(future.done, self.reset_timeout):
-            self.reset_client.remove_pending_request(future)
-            raise GraphError(f'/sct/reset_episode did not answer episode {episode} within '
-                             f'{self.reset_timeout:.0f} s: {self.diagnose()}')
-        response = future.result()
+        request = ResetEpisode.Request(episode=episode, seed=-1 if seed is None else int(seed),
+                                       request_id=secrets.randbits(63) + 1)
+        response = self._call_reset(request)
         if not response.success:
             raise GraphError(f'reset of episode {episode} failed: {response.message}')
         self._answered_at = time.monotonic()

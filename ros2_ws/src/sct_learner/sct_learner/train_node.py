@@ -207,7 +207,8 @@ def run(node: LearnerNode, args) -> int:
             log.error(str(exc))
             return 2
     backend = GraphBackend(node, n_inputs, step_timeout=train_cfg.step_timeout,
-                           reset_timeout=train_cfg.reset_timeout, feedback=train_cfg.feedback,
+                           reset_timeout=train_cfg.reset_timeout,
+                           reset_retry=train_cfg.reset_retry, feedback=train_cfg.feedback,
                            outcome_timeout=train_cfg.outcome_timeout,
                            condition=train_cfg.condition)
     log.info(f'waiting for the graph (condition {train_cfg.condition}, feedback '

@@ -79,7 +79,8 @@ class Run:
             # extend, and the run-time switches.
             keep = {k: v for k, v in dataclasses.asdict(train).items()
                     if k in ('episodes', 'stop_window', 'stop_success_rate', 'progress',
-                             'tensorboard', 'step_timeout', 'reset_timeout', 'outcome_timeout')}
+                             'tensorboard', 'step_timeout', 'reset_timeout', 'reset_retry',
+                             'outcome_timeout')}
             saved_train = dict(saved['train'], **keep, run=name, runs_dir=train.runs_dir)
             train = from_mapping(TrainConfig, saved_train, f'{self.dir}/config.yaml [train]')
             sac = from_mapping(SacConfig, saved['sac'], f'{self.dir}/config.yaml [sac]')
