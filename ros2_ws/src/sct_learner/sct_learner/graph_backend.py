@@ -134,14 +134,20 @@ class GraphBackend:
 
     # -- diagnosis -----------------------------------------------------------------------
     def diagnose(self, since: Optional[float] = None) -> str:
-        """What is missing or silent; ``since``: when the unanswered request was sent."""
+        """What is missing or silent; ``since``: when the unanswered request was sent.
+
+        A side counts as silent when nothing of it arrived over the later half of the wait:
+        the robot's state of the step before can reach the learner after the engine's status
+        of that step (two publishers, two readers), just after the request went out.
+        """
         n = self.node
         missing = []
         if since is not None:
+            quiet_from = since + (time.monotonic() - since) / 2.0
             for topic, who in (('/robot/state', 'the sim or sara_bridge'),
                                ('/sct/status', 'sct_engine')):
                 last = self.last_seen[topic]
-                if last is None or last < since:
+                if last is None or last < quiet_from:
                     ago = 'never' if last is None else f'{time.monotonic() - last:.1f} s ago'
                     missing.append(f'{topic} went silent (last message {ago}): {who} stopped '
                                    f'answering')

@@ -1,4 +1,5 @@
-"""The learner's reset over real DDS when the engine's answer does not arrive.
+"""The learner's waits over real DDS: a reset whose answer does not arrive, and what the
+learner says when an answer stays out.
 
 The test process holds the learner side (sct_learner.graph_backend.GraphBackend) and a stand-in
 for sct_engine's /sct/reset_episode that keeps its first request unanswered, as a lost answer
@@ -101,3 +102,18 @@ def test_without_the_retry_the_request_goes_once(learner):
 def test_a_negative_retry_interval_is_refused(learner):
     with pytest.raises(ValueError, match=r'reset_retry must be >= 0 \(0: never\), not -1.0'):
         learner(hold=0, reset_retry=-1.0)
+
+
+def test_a_robot_state_that_came_just_after_the_request_does_not_hide_a_silent_robot(learner):
+    """The robot's state of the step before may reach the learner after the engine's status
+    of it, just after the next action went out: the robot has still gone silent since."""
+    _, backend = learner(hold=0)
+    now = time.monotonic()
+    backend.last_seen['/robot/state'] = now - 2.98
+    backend.last_seen['/sct/status'] = now - 0.2    # the engine still talks (a late status)
+    text = backend.diagnose(since=now - 3.0)
+    assert '/robot/state went silent (last message 3.0 s ago): the sim or sara_bridge' in text
+    assert '/sct/status went silent' not in text
+    backend.last_seen['/sct/status'] = now - 3.5
+    assert '/sct/status went silent (last message 3.5 s ago): sct_engine' in (
+        backend.diagnose(since=now - 3.0))
