@@ -276,24 +276,22 @@ class GraphBackend:
         after ``reset_retry`` seconds, then after twice as long each time."""
         futures = [self.reset_client.call_async(request)]
         start = time.monotonic()
-        resend_at = self.reset_retry
+        resend_at = self.reset_retry if self.reset_retry > 0.0 else self.reset_timeout
         try:
-            while True:
-                answered = next((f for f in futures if f.done()), None)
-                if answered is not None:
-                    return answered.result()
+            while not self._spin_until(lambda: any(f.done() for f in futures),
+                                       min(resend_at, self.reset_timeout)
+                                       - (time.monotonic() - start)):
                 waited = time.monotonic() - start
                 if waited >= self.reset_timeout:
                     raise GraphError(f'/sct/reset_episode did not answer episode '
                                      f'{request.episode} within {self.reset_timeout:.0f} s: '
                                      f'{self.diagnose()}')
-                if self.reset_retry > 0.0 and waited >= resend_at:
-                    self.node.get_logger().warning(
-                        f'episode {request.episode}: /sct/reset_episode has not answered in '
-                        f'{waited:.1f} s; sending the request again')
-                    futures.append(self.reset_client.call_async(request))
-                    resend_at *= 2.0
-                self.executor.spin_once(timeout_sec=0.05)
+                self.node.get_logger().warning(
+                    f'episode {request.episode}: /sct/reset_episode has not answered in '
+                    f'{waited:.1f} s; sending the request again')
+                futures.append(self.reset_client.call_async(request))
+                resend_at *= 2.0
+            return next(f for f in futures if f.done()).result()
         finally:
             for f in futures:
                 if not f.done():
