@@ -89,6 +89,9 @@ class SimParams:
     bottom, the handle's place; heights stay); 1 is the scene's 70 mm bore.  For studies of
     how the mug's width decides pours; the pouring template's mug numbers (mug_radius,
     pour_offset, ...) do not follow it."""
+    scene_draws: int = 20
+    """Scenes drawn at most per reset until the arm reaches the thermos start (a start out of
+    reach is drawn again; ValueError after this many in a row)."""
     events: EventParams = field(default_factory=EventParams)
     """Thresholds of the success and spill detection."""
     controller: ControllerParams = field(default_factory=ControllerParams)
@@ -113,6 +116,8 @@ class SimParams:
             raise ValueError(f'ticks_per_step must be an integer >= 1, got {self.ticks_per_step}')
         if int(self.max_steps) < 0 or int(self.max_steps) != self.max_steps:
             raise ValueError(f'max_steps must be an integer >= 0, got {self.max_steps}')
+        if int(self.scene_draws) < 1 or int(self.scene_draws) != self.scene_draws:
+            raise ValueError(f'scene_draws must be an integer >= 1, got {self.scene_draws}')
         for name, n in (('mug_center', 2), ('mug_range', 2), ('start_offset_low', 3),
                         ('start_offset_high', 3)):
             value = getattr(self, name)
@@ -233,6 +238,8 @@ class PouringSim:
     def __init__(self, params: SimParams | None = None, rng: np.random.Generator | None = None):
         self.params = params or SimParams()
         self.rng = rng if rng is not None else np.random.default_rng()
+        self.unreachable_draws = 0
+        """Scenes drawn again since this sim was made because the arm could not reach the start."""
         spec = scene_mod.build_spec()
         spec.option.timestep = self.params.timestep
         scene_mod.scale_mug(spec, self.params.mug_scale)
@@ -324,21 +331,38 @@ class PouringSim:
         start = pin.SE3(tilt @ _rot_z(start_yaw), mug_tip.translation + offset)
         return mug, start
 
+    def _draw_reachable_scene(self) -> tuple[pin.SE3, pin.SE3, np.ndarray]:
+        """Draw scenes until the arm reaches the start pose: (mug, start, arm configuration).
+
+        A box that reaches past the arm's workspace in a corner then costs a redraw there, not
+        the run; the draws come from the same generator, so a seed still gives one scene.
+        ValueError naming the boxes after `scene_draws` unreachable draws in a row."""
+        p = self.params
+        d, ix = self.data, self.index
+        for _ in range(p.scene_draws):
+            mug, start = self.sample_scene()
+            d.mocap_pos[ix.mug_mocap] = mug.translation
+            d.mocap_quat[ix.mug_mocap] = pin.Quaternion(mug.rotation).coeffs()[[3, 0, 1, 2]]
+            if self.clearance is not None:
+                self.clearance.set_mug_pose(mug)
+            q0, err = self.controller.solve(start, robot_mod.READY)
+            if err <= 1e-6:
+                return mug, start, q0
+            self.unreachable_draws += 1
+        raise ValueError(
+            f'{p.scene_draws} scenes drawn in a row put the thermos start out of the arm\'s '
+            f'reach (the last at {start.translation.round(3).tolist()}, IK error {err:.2e}); '
+            f'check start_offset_low {list(p.start_offset_low)}, start_offset_high '
+            f'{list(p.start_offset_high)}, mug_center {list(p.mug_center)} and mug_range '
+            f'{list(p.mug_range)}')
+
     def reset(self, seed: int | None = None) -> SimObservation:
         """Start an episode; `seed` reseeds the generator (None keeps it running)."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         m, d, ix = self.model, self.data, self.index
         mujoco.mj_resetData(m, d)
-        mug, start = self.sample_scene()
-        d.mocap_pos[ix.mug_mocap] = mug.translation
-        d.mocap_quat[ix.mug_mocap] = pin.Quaternion(mug.rotation).coeffs()[[3, 0, 1, 2]]
-        if self.clearance is not None:
-            self.clearance.set_mug_pose(mug)
-        q0, err = self.controller.solve(start, robot_mod.READY)
-        if err > 1e-6:
-            raise ValueError(f'start pose {start.translation.tolist()} is not reachable '
-                             f'(IK error {err:.2e}); check start_offset_low/high and mug_range')
+        mug, start, q0 = self._draw_reachable_scene()
         d.qpos[ix.arm_qpos] = q0
         d.qvel[:] = 0.0
         d.ctrl[ix.arm_actuators] = q0

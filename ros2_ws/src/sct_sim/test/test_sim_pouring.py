@@ -137,6 +137,30 @@ def test_same_seed_and_targets_give_identical_observations():
             assert a.events == b.events and a.detail == b.detail
 
 
+def test_a_start_out_of_the_arms_reach_is_drawn_again_and_a_box_out_of_reach_is_named():
+    # Starts 0.3-1.0 m beside the mug: the far part of the box is beyond the arm's reach.
+    params = SimParams(start_offset_low=(-0.05, 0.3, 0.2), start_offset_high=(0.05, 1.0, 0.25))
+    sim = PouringSim(params)
+    starts = []
+    for seed in range(4):
+        obs = sim.reset(seed)
+        offset = obs.tool_pose.translation - obs.scene['mug_tip'].translation
+        assert np.all(offset >= np.array(params.start_offset_low) - 2e-3)
+        assert np.all(offset <= np.array(params.start_offset_high) + 2e-3)
+        assert np.allclose(obs.tool_pose.translation, sim.start_pose.translation, atol=2e-3)
+        starts.append(sim.start_pose.translation.copy())
+    assert sim.unreachable_draws > 0
+    sim.reset(2)
+    assert np.allclose(sim.start_pose.translation, starts[2])         # a seed gives one scene
+    far = PouringSim(dataclasses.replace(params, start_offset_low=(-0.05, 1.4, 0.2),
+                                         start_offset_high=(0.05, 1.5, 0.25), scene_draws=3))
+    with pytest.raises(ValueError, match=r"3 scenes drawn in a row .*start_offset_low "
+                                         r"\[-0.05, 1.4, 0.2\]"):
+        far.reset(0)
+    with pytest.raises(ValueError, match='scene_draws'):
+        SimParams(scene_draws=0)
+
+
 def test_sim_params_reject_bad_values():
     with pytest.raises(ValueError, match='whole number'):
         SimParams(timestep=0.003)
