@@ -19,8 +19,10 @@ from sct_learner.bags.episodes import compare_with_log, read_episode_log
 from sct_learner.bags.plots import group_curve, plot_learning_curves, trailing_mean
 from sct_learner.bags.reader import BagMessage, complete_records_end, storage_files
 from sct_learner.bags.replay import ReplayParams, replay_schedule
-from sct_learner.bags.synthetic import SyntheticParams, synthetic_run, to_cdr
-from sct_learner.bags.typestore import ensure_type, package_msg_dir
+from sct_learner.bags.synthetic import (SyntheticParams, synthetic_run, to_cdr,
+                                        typestore_with_definition, write_stream)
+from sct_learner.bags.typestore import (bag_converter, convert_message, ensure_type,
+                                        package_msg_dir)
 
 OUTCOME_NAMES = {1: 'success', 2: 'spill', 3: 'collision', 4: 'timeout'}
 
@@ -137,6 +139,59 @@ def test_round_trip_counts_values_and_metadata(tmp_path):
         assert_msg_equal(m.msg, msg)
 
 
+def older_status_store():
+    """The typestore of an sct_msgs whose SctStatus lacks its last field."""
+    text = (package_msg_dir('sct_msgs') / 'SctStatus.msg').read_text()
+    assert text.rstrip().endswith('uint32 messages_dropped')
+    return typestore_with_definition('sct_msgs/msg/SctStatus',
+                                     text.replace('uint32 messages_dropped', ''))
+
+
+def test_a_bag_recorded_with_another_definition_of_a_message_reads_as_it_was_written(tmp_path):
+    old = older_status_store()
+    messages = stream(episodes=4, max_steps=10, seed=3)
+    bag = write_stream(tmp_path / 'old', messages, old)
+    raw = next(m.data for m in iter_messages(bag) if m.topic == '/sct/status')
+    with pytest.raises(Exception, match='SctStatus'):   # the installed definition cannot
+        default_typestore().deserialize_cdr(raw, 'sct_msgs/msg/SctStatus')
+    decoded = list(iter_decoded(bag))
+    assert len(decoded) == len(messages)
+    for m, (topic, _, msg) in zip(messages, decoded):
+        assert topic == m.topic
+        if topic == '/sct/status':
+            assert not hasattr(msg, 'messages_dropped')
+            for f in dataclasses.fields(msg):
+                assert_msg_equal(getattr(m.msg, f.name), getattr(msg, f.name), f.name)
+        else:
+            assert_msg_equal(m.msg, msg)
+    table = episode_table_from_bag(bag)
+    assert len(table) == 4 and not compare_with_log(table, expected_log(messages))
+
+
+def test_a_message_of_another_definition_converts_to_the_installed_one(tmp_path):
+    old = older_status_store()
+    messages = stream(episodes=2, max_steps=6, seed=4)
+    bag = write_stream(tmp_path / 'old', messages, old)
+    store = default_typestore()
+    with open_bag(bag) as reader:
+        conns = {c.topic: c for c in reader.connections}
+    status = conns['/sct/status']
+    convert, filled, dropped = bag_converter(store, status.msgtype, status.msgdef.data)
+    assert filled == ('messages_dropped',) and dropped == ()
+    outcome = conns['/sct/episode_outcome']                       # recorded as installed
+    assert bag_converter(store, outcome.msgtype, outcome.msgdef.data) is None
+    sent = [m for m in messages if m.topic == '/sct/status']
+    got = [store.deserialize_cdr(convert(m.data), 'sct_msgs/msg/SctStatus')
+           for m in iter_messages(bag) if m.topic == '/sct/status']
+    assert len(got) == len(sent)
+    for m, msg in zip(sent, got):
+        assert msg.messages_dropped == 0
+        assert_msg_equal(dataclasses.replace(m.msg, messages_dropped=0), msg)
+    # The other way round: a recording with a field the installed type lacks drops it.
+    back = convert_message(got[0], old, 'sct_msgs/msg/SctStatus')
+    assert not hasattr(back, 'messages_dropped') and back.reward == got[0].reward
+
+
 def test_metadata_is_written_at_open_and_marks_a_bag_in_progress(tmp_path):
     bag = BagWriter(tmp_path / 'live')
     bag.open()
@@ -169,7 +224,8 @@ KILLED_WRITER = textwrap.dedent('''
     import os, signal, sys
     import numpy as np
     from sct_learner.bags import BagWriter, WriterParams, GRAPH_TOPICS
-    from sct_learner.bags.synthetic import SyntheticParams, synthetic_run, to_cdr
+    from sct_learner.bags.synthetic import (SyntheticParams, synthetic_run, to_cdr,
+                                        typestore_with_definition, write_stream)
     messages = list(synthetic_run(np.random.default_rng(3), SyntheticParams(episodes=4,
                                                                          max_steps=15)))
     bag = BagWriter(sys.argv[1], WriterParams(chunk_bytes=1 << 30)).open()

@@ -21,13 +21,14 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rlsct_testing import executable, wait_for
 
-from sct_learner.bags import (GRAPH_TOPICS, episode_table_from_bag, is_complete, iter_decoded,
-                              iter_messages, topic_counts)
+from sct_learner.bags import (GRAPH_TOPICS, default_typestore, episode_table_from_bag,
+                              is_complete, iter_decoded, iter_messages, open_bag, topic_counts)
+from sct_learner.bags.typestore import bag_converter
 from sct_learner.bags.record_node import message_class
-from sct_learner.bags.synthetic import SyntheticParams, synthetic_run, to_cdr
+from sct_learner.bags.synthetic import SyntheticParams, synthetic_run, to_cdr, write_stream
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_bag_library import assert_msg_equal, expected_log  # noqa: E402
+from test_bag_library import assert_msg_equal, expected_log, older_status_store  # noqa: E402,E501
 
 pytestmark = pytest.mark.ros
 
@@ -210,8 +211,15 @@ def test_replay_fixture_bag_in_order(ros, ros_node, options, topics, offset):
     assert is_complete(FIXTURE)
     recorded = list(iter_messages(FIXTURE))
     start = recorded[0].stamp_ns + int(offset * 1e9)
-    expected = [(m.topic, m.data) for m in recorded
-                if m.topic in topics and m.stamp_ns >= start]
+    # The fixture was recorded before SctAction had its source field: replay sends its
+    # actions converted to the installed SctAction, every other topic as recorded.
+    with open_bag(FIXTURE) as reader:
+        converters = {c.topic: bag_converter(default_typestore(), c.msgtype, c.msgdef.data)
+                      for c in reader.connections}
+    assert [t for t, c in converters.items() if c is not None] == ['/sct/action']
+    assert converters['/sct/action'][1] == ('source',)
+    expected = [(m.topic, converters[m.topic][0](m.data) if converters[m.topic] else m.data)
+                for m in recorded if m.topic in topics and m.stamp_ns >= start]
     if options:
         assert 0 < len(expected) < len(recorded)
     received, clock = [], []
@@ -230,13 +238,45 @@ def test_replay_fixture_bag_in_order(ros, ros_node, options, topics, offset):
     executor.spin_once(timeout_sec=0.2)
     assert replay.proc.returncode == 0, replay.output()
     for topic in GRAPH_TOPICS:
-        assert [d for t, d in received if t == topic] == [d for t, d in expected if t == topic]
+        got = [d for t, d in received if t == topic]
+        want = [d for t, d in expected if t == topic]
+        if converters[topic]:  # DDS pads the converted message's CDR to whole words
+            cls = message_class(GRAPH_TOPICS[topic])
+            got = [deserialize_message(d, cls) for d in got]
+            want = [deserialize_message(d, cls) for d in want]
+        assert got == want, topic
     assert len(received) == len(expected)
     # /clock: the recorded time of each replayed message, in order.
     wait_for(lambda: executor.spin_once(timeout_sec=0.05) or len(clock) >= len(expected), 10,
              what='/clock')
     assert clock == [m.stamp_ns for m in recorded if m.topic in topics and m.stamp_ns >= start]
     del subs
+
+
+def test_replay_converts_a_topic_recorded_with_another_definition(ros, ros_node, tmp_path):
+    # A bag of an sct_msgs whose SctStatus lacked messages_dropped: replay sends the
+    # installed SctStatus (the field zero), which the nodes of this version can read.
+    node, executor = ros
+    messages = stream(episodes=2, max_steps=6, seed=8)
+    bag = write_stream(tmp_path / 'old', messages, older_status_store())
+    sent = [m.msg for m in messages if m.topic == '/sct/status']
+    received = []
+    sub = node.create_subscription(message_class(GRAPH_TOPICS['/sct/status']), '/sct/status',
+                                   received.append, QOS)
+    replay = ros_node('sct_learner', 'replay', str(bag), '--wait-subscribers', '1',
+                      '--rate', '5', '--topics', '/sct/status')
+    deadline = time.monotonic() + 60
+    while len(received) < len(sent) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    wait_for(lambda: not replay.alive(), 30, what='replay to finish')
+    assert replay.proc.returncode == 0, replay.output()
+    assert 'recorded with another definition of sct_msgs/msg/SctStatus' in replay.output()
+    assert 'messages_dropped' in replay.output()
+    assert [(m.episode, m.step, m.outcome, m.reward, m.state) for m in received] == [
+        (m.episode, m.step, m.outcome, m.reward, m.state) for m in sent]
+    assert [list(m.observation) for m in received] == [list(m.observation) for m in sent]
+    assert all(m.messages_dropped == 0 for m in received)
+    del sub
 
 
 def test_analyze_on_a_recorded_run_reproduces_the_episode_log(ros, ros_node, tmp_path):

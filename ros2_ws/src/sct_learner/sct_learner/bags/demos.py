@@ -69,7 +69,7 @@ def demos_from_messages(messages, target_frame: str = 'mug_tip', source: str = '
         if not why:
             missing = [k for k in range(len(steps)) if k not in ep.actions]
             policy = [k for k in range(len(steps)) if k in ep.actions and
-                      int(ep.actions[k][1].source) != SOURCE_PERSON]
+                      int(getattr(ep.actions[k][1], 'source', 0)) != SOURCE_PERSON]
             if missing:
                 why = f'the actions of steps {missing[:5]} are not in the bag'
             elif policy:

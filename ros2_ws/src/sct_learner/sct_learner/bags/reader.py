@@ -22,7 +22,8 @@ from rosbags.rosbag2.errors import ReaderError
 from rosbags.rosbag2.metadata import parse_qos
 from ruamel.yaml import YAML
 
-from .typestore import default_typestore, ensure_type, register_bag_definitions
+from .typestore import (decoding_store, default_typestore, ensure_type,
+                        register_bag_definitions)
 from .writer import BAG_VERSION, STATE_KEY
 
 MAGIC = b'\x89MCAP0\r\n'
@@ -281,12 +282,11 @@ def iter_decoded(bag, topics: Iterable[str] | None = None, typestore=None):
     with open_bag(bag) as reader:
         wanted = set(topics) if topics is not None else None
         conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-        for conn in conns:
-            register_bag_definitions(store, conn.msgtype, conn.msgdef.data)
+        stores = {c.id: decoding_store(store, c.msgtype, c.msgdef.data) for c in conns}
         if not conns:
             return
         for conn, stamp, data in reader.messages(connections=conns):
-            yield conn.topic, stamp, store.deserialize_cdr(data, conn.msgtype)
+            yield conn.topic, stamp, stores[conn.id].deserialize_cdr(data, conn.msgtype)
 
 
 def topic_counts(bag) -> dict[str, int]:

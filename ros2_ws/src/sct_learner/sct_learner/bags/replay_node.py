@@ -5,7 +5,9 @@ publishing serialized data), at its recorded time scaled by --rate, from --start
 seconds into the bag, optionally only for --topics.  Publishers use the QoS the bag stores
 for the topic (reliable, keep-last 1000 for the graph topics).  A bag cut short by a crash
 replays up to its last complete chunk.  ROS remapping (--ros-args -r /sct/status:=/old/status)
-moves topics.
+moves topics.  A topic recorded with another definition of its type than the installed one
+(an sct_msgs of another version) is converted to the installed one, with a warning naming the
+fields that change.
 
 Replay also publishes /clock: before each message, its recorded time, so viewers and nodes with
 use_sim_time follow the bag's time (a bag that recorded /clock itself replays that instead;
@@ -26,6 +28,7 @@ from rosgraph_msgs.msg import Clock
 from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 
 from .reader import BagError, BagMessage, open_bag
+from .typestore import bag_converter, default_typestore
 from .record_node import message_class
 from .replay import ReplayParams, replay_schedule
 
@@ -100,6 +103,25 @@ class Replayer(Node):
             pub.wait_for_all_acked(Duration(seconds=timeout))
 
 
+def recorded_converters(connections, logger) -> dict:
+    """Connection id -> CDR converter for the topics recorded with another definition of their
+    type than the installed one (an sct_msgs of another version): replay publishes the
+    installed type, so their messages are converted, and the fields that change are named."""
+    store = default_typestore()
+    converters = {}
+    for conn in connections:
+        found = bag_converter(store, conn.msgtype, conn.msgdef.data)
+        if found is None:
+            continue
+        converters[conn.id], filled, dropped = found
+        logger.warning(
+            f'{conn.topic} was recorded with another definition of {conn.msgtype}: its messages '
+            f'are converted to the installed one'
+            + (f'; not in the recording, sent as zero/empty: {", ".join(filled)}' if filled else '')
+            + (f'; not in the installed type, left out: {", ".join(dropped)}' if dropped else ''))
+    return converters
+
+
 def parse_args(argv):
     parser = argparse.ArgumentParser(
         prog='ros2 run sct_learner replay',
@@ -144,11 +166,14 @@ def main(args=None):
                 node.get_logger().warning('not every topic has its subscribers; replaying')
             time.sleep(max(0.0, options.delay))
             conns = [c for c in reader.connections if c.topic in node.publishers_by_topic]
+            converters = recorded_converters(conns, node.get_logger())
             node.get_logger().info(
                 f'replaying {options.bag} ({", ".join(node.publishers_by_topic)}) '
                 f'at rate {params.rate}')
             while True:
-                messages = (BagMessage(c.topic, c.msgtype, stamp, bytes(data))
+                messages = (BagMessage(c.topic, c.msgtype, stamp,
+                                       converters[c.id](bytes(data)) if c.id in converters
+                                       else bytes(data))
                             for c, stamp, data in reader.messages(connections=conns))
                 node.play(replay_schedule(messages, reader.start_time, params))
                 if not options.loop or not rclpy.ok():

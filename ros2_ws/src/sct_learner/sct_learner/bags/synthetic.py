@@ -11,11 +11,13 @@ follow a simple approach-and-pour profile; they are not physics.  Never imports 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 
 import numpy as np
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from .typestore import GRAPH_TOPICS, default_typestore
+from .typestore import GRAPH_TOPICS, convert_message, default_typestore, types_from_package
 
 STATES = ('Translational', 'Tilt', 'Pour')
 CONSTRAINTS = {'Translational': ('above_table', 'upright'),
@@ -166,3 +168,30 @@ def to_cdr(message: StreamMessage, typestore=None) -> bytes:
     """CDR bytes of a stream message (what an rclpy publisher sends for it)."""
     store = typestore if typestore is not None else default_typestore()
     return bytes(store.serialize_cdr(message.msg, message.msgtype))
+
+
+def typestore_with_definition(msgtype: str, definition: str):
+    """Jazzy + installed sct_msgs types with `msgtype` defined by the .msg text `definition`
+    instead: the types of an sct_msgs of another version, for writing the bags it recorded."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = types_from_package('sct_msgs')
+    types.update(get_types_from_msg(definition, msgtype))
+    store.register(types)
+    return store
+
+
+def write_stream(path, messages: Iterable[StreamMessage], typestore=None, first_ns: int = 10**9,
+                 period_ns: int = 10**6):
+    """A complete bag of a stream, the graph's topics, written with `typestore`'s definitions
+    (default: the installed ones); a message is converted to that store's definition of its
+    type first.  The i-th message is stamped first_ns + i period_ns."""
+    from .writer import BagWriter
+    store = typestore if typestore is not None else default_typestore()
+    with BagWriter(path, typestore=store) as bag:
+        for topic, msgtype in GRAPH_TOPICS.items():
+            bag.add_topic(topic, msgtype)
+        for i, m in enumerate(messages):
+            msg = convert_message(m.msg, store, m.msgtype)
+            bag.write(m.topic, first_ns + i * period_ns,
+                      bytes(store.serialize_cdr(msg, m.msgtype)))
+    return Path(path)
