@@ -45,6 +45,7 @@ def _samples():
                        reward_terms=[0.2, -0.7], observation=[0.1, 0.2, 0.3, 0.0, 0.1, 0.0],
                        constraint_active=True, constraints_acted=['above_table'],
                        terminated=False, truncated=True, outcome=EpisodeOutcome.OUTCOME_TIMEOUT,
+                       robot_spill=True,
                        actions_clamped=3, actions_rejected=1, messages_dropped=2)
     outcome = EpisodeOutcome(episode=7, outcome=EpisodeOutcome.OUTCOME_SPILL, source='operator',
                              note='one ball on the table', steps=42)

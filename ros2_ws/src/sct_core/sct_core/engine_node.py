@@ -315,6 +315,7 @@ class SctEngineNode(Node):
         s.terminated = bool(result.terminated)
         s.truncated = bool(result.truncated)
         s.outcome = result.outcome_code
+        s.robot_spill = bool(msg.spill)
         self._expected_step = pending.step + 1
         self._ended = result.terminated or result.truncated
         self._status_pub.publish(s)

@@ -297,6 +297,7 @@ def test_streaming_robot_steps_on_its_clock_and_an_event_ends_the_step(graph):
     # The robot stops its clock at the event (as the sim does): the step ends with the
     # event, not with an abort for want of a later state.
     assert s.terminated and s.outcome == EpisodeOutcome.OUTCOME_COLLISION
+    assert not s.robot_spill
     time.sleep(1.5)     # the robot repeats its final state while nobody acts
     assert learner.reset(2).success
     learner.act(2, 0, (0.2, 0.2, 0.0))
@@ -305,6 +306,20 @@ def test_streaming_robot_steps_on_its_clock_and_an_event_ends_the_step(graph):
     log = engine.output()
     assert 'dropped' not in log and 'WARN' not in log, log
     assert 'episode 1 ended after 3 steps: collision (robot: thermos touched mug)' in log, log
+
+
+def test_a_spill_in_the_step_of_a_collision_is_flagged_beside_the_outcome(graph):
+    """The outcome of a step whose state raises both flags is the collision; the status still
+    says the robot spilled, so the learner's log counts the episode as both."""
+    learner, start = graph
+    start(robot_args=('--collide-at', '2', '--spill-too'))
+    assert learner.reset(1).success
+    learner.act(1, 0, (0.2, 0.2, 0.0))
+    s = learner.status(1, 0)
+    assert not s.terminated and not s.robot_spill
+    learner.act(1, 1, (0.2, 0.2, 0.0))
+    s = learner.status(1, 1)
+    assert s.terminated and s.outcome == EpisodeOutcome.OUTCOME_COLLISION and s.robot_spill
 
 
 def test_a_reset_request_the_robot_leaves_unanswered_is_sent_again(graph):
@@ -394,6 +409,7 @@ def robot_main(argv):
     mute_after = int(argv[argv.index('--mute-after') + 1]) if '--mute-after' in argv else None
     stream = '--stream' in argv
     collide_at = int(argv[argv.index('--collide-at') + 1]) if '--collide-at' in argv else None
+    spill_too = '--spill-too' in argv   # the collision's state also raises the spill flag
     hold_first_reset = '--hold-first-reset' in argv
 
     def make_pose(p):
@@ -450,6 +466,7 @@ def robot_main(argv):
             if self.step == collide_at:
                 self.final = self.state(msg.header.stamp)
                 self.final.collision = True
+                self.final.spill = spill_too
                 self.final.event_detail = 'thermos touched mug'
             if not stream:
                 self.pub.publish(self.final or self.state(msg.header.stamp))

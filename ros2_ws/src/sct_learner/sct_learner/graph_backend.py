@@ -50,7 +50,8 @@ def transition_from_status(msg: SctStatus) -> Transition:
                       outcome=outcome_name(msg.outcome), state=msg.state,
                       transition_distance=float(msg.transition_distance),
                       reward_terms=dict(zip(msg.reward_term_names, msg.reward_terms)),
-                      constraints_acted=tuple(msg.constraints_acted))
+                      constraints_acted=tuple(msg.constraints_acted),
+                      info={'robot_spill': bool(msg.robot_spill)})
 
 
 class GraphBackend:

@@ -369,6 +369,17 @@ def test_episode_table_matches_the_stream():
         assert set(record.seconds_in_state) == set(record.steps_in_state)
 
 
+def test_episode_table_takes_the_spill_flag_from_the_status_without_robot_states():
+    messages = stream(episodes=8, max_steps=20, seed=11)
+    spilled = {m.episode for m in messages if m.topic == '/sct/episode_outcome'
+               and m.msg.outcome == 2}
+    assert spilled and len(spilled) < 8
+    no_states = [m for m in messages if m.topic != '/robot/state']
+    table = episode_table((m.topic, i, m.msg) for i, m in enumerate(no_states))
+    assert {r.episode for r in table if r.robot_spill} == spilled
+    assert not any(r.robot_collision for r in table)       # only RobotState says that one
+
+
 def test_episode_table_counts_steps_whose_action_the_bag_lacks():
     messages = stream(episodes=3, max_steps=20, seed=5)
     full = episode_table((m.topic, i, m.msg) for i, m in enumerate(messages))

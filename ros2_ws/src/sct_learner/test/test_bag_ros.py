@@ -211,13 +211,13 @@ def test_replay_fixture_bag_in_order(ros, ros_node, options, topics, offset):
     assert is_complete(FIXTURE)
     recorded = list(iter_messages(FIXTURE))
     start = recorded[0].stamp_ns + int(offset * 1e9)
-    # The fixture was recorded before SctAction had its source field: replay sends its
-    # actions converted to the installed SctAction, every other topic as recorded.
+    # The fixture was recorded before SctAction had its source field and SctStatus its
+    # robot_spill: replay sends those converted to the installed types, the rest as recorded.
     with open_bag(FIXTURE) as reader:
         converters = {c.topic: bag_converter(default_typestore(), c.msgtype, c.msgdef.data)
                       for c in reader.connections}
-    assert [t for t, c in converters.items() if c is not None] == ['/sct/action']
-    assert converters['/sct/action'][1] == ('source',)
+    assert {t: c[1] for t, c in converters.items() if c is not None} == {
+        '/sct/action': ('source',), '/sct/status': ('robot_spill',)}
     expected = [(m.topic, converters[m.topic][0](m.data) if converters[m.topic] else m.data)
                 for m in recorded if m.topic in topics and m.stamp_ns >= start]
     if options:

@@ -117,3 +117,17 @@ def test_a_robot_state_that_came_just_after_the_request_does_not_hide_a_silent_r
     backend.last_seen['/sct/status'] = now - 3.5
     assert '/sct/status went silent (last message 3.5 s ago): sct_engine' in (
         backend.diagnose(since=now - 3.0))
+
+
+def test_a_status_that_spilled_with_its_collision_gives_the_spill_to_the_episode_summary():
+    """SctGymEnv counts an episode as spilled where its transition's info has robot_spill
+    (the in-process backend sets it from the sim's events; here the engine's status)."""
+    from sct_msgs.msg import EpisodeOutcome, SctStatus
+
+    from sct_learner.graph_backend import transition_from_status
+    both = transition_from_status(SctStatus(
+        terminated=True, outcome=EpisodeOutcome.OUTCOME_COLLISION, robot_spill=True))
+    assert both.outcome == 'collision' and both.info == {'robot_spill': True}
+    alone = transition_from_status(SctStatus(
+        terminated=True, outcome=EpisodeOutcome.OUTCOME_COLLISION))
+    assert alone.info == {'robot_spill': False}

@@ -27,6 +27,9 @@ bool terminated
 bool truncated
 # EpisodeOutcome.OUTCOME_* value for an ended episode, OUTCOME_NONE while it runs.
 uint8 outcome
+# The robot's state this status answers raised its spill flag.  Set with a collision in the
+# same step too, where the outcome is the collision (the episode did both).
+bool robot_spill
 # Counters since the engine started: actions clamped into [-1, 1], actions rejected (NaN, inf,
 # wrong length), messages dropped as stale, duplicate or of another episode.
 uint32 actions_clamped

@@ -17,7 +17,8 @@ Rules (the learner's own, so the table agrees with its episode log):
   status ended the episode (OUTCOME_NONE there reads 'aborted'); else the last EpisodeOutcome
   of any source; else 'aborted' (the run stopped in the middle of the episode).
 * spill / collision: the outcome is 'spill' / 'collision'.  ``robot_spill`` and
-  ``robot_collision`` say whether any RobotState of the episode raised the flag.
+  ``robot_collision`` say whether any RobotState of the episode raised the flag (the spill
+  also where an SctStatus says so, SctStatus.robot_spill, for a bag without /robot/state).
 * intervention_steps: steps whose action was the person's (SctAction.source).
 * steps_in_state: steps after which the FSM was in each state (SctStatus.state), starting
   with 0 for the state the episode began in; constraint_counts: steps in which each named
@@ -91,6 +92,8 @@ def episode_table(messages: Iterable[tuple[str, int, object]]) -> list[EpisodeRe
         if topic == STATUS_TOPIC:
             acc = acc_for(int(msg.episode), stamp)
             acc.steps.setdefault(int(msg.step), (stamp, msg))
+            # A bag of an sct_msgs before SctStatus.robot_spill has it from RobotState only.
+            acc.spill_flag |= bool(getattr(msg, 'robot_spill', False))
             latest[0] = int(msg.episode)
         elif topic == OUTCOME_TOPIC:
             outcome_name(msg.outcome)  # rejects an unknown value early

@@ -155,6 +155,7 @@ def synthetic_run(rng: np.random.Generator, params: SyntheticParams | None = Non
                     observation=obs, constraint_active=bool(acted), constraints_acted=acted,
                     terminated=final and outcome != 'timeout', truncated=final and
                     outcome == 'timeout', outcome=OUTCOMES[outcome] if final else 0,
+                    robot_spill=final and outcome == 'spill',
                     actions_clamped=0, actions_rejected=0, messages_dropped=0),
                 episode, step)
         yield StreamMessage('/sct/episode_outcome', GRAPH_TOPICS['/sct/episode_outcome'], T[
