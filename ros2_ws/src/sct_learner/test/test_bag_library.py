@@ -11,9 +11,9 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from sct_learner.bags import (GRAPH_TOPICS, BagError, BagWriter, WriterParams,
-                              default_typestore, episode_table, episode_table_from_bag,
-                              is_complete, iter_decoded, iter_messages, open_bag, recover,
-                              topic_counts)
+                              build_typestore, default_typestore, episode_table,
+                              episode_table_from_bag, is_complete, iter_decoded, iter_messages,
+                              open_bag, recover, topic_counts)
 from sct_learner.bags import analyze
 from sct_learner.bags.episodes import compare_with_log, read_episode_log
 from sct_learner.bags.plots import group_curve, plot_learning_curves, trailing_mean
@@ -180,6 +180,8 @@ def test_a_message_of_another_definition_converts_to_the_installed_one(tmp_path)
     assert filled == ('messages_dropped',) and dropped == ()
     outcome = conns['/sct/episode_outcome']                       # recorded as installed
     assert bag_converter(store, outcome.msgtype, outcome.msgdef.data) is None
+    # A type no installed package defines is published as recorded.
+    assert bag_converter(build_typestore(), 'no_such_pkg/msg/Thing', 'int32 a\n') is None
     sent = [m for m in messages if m.topic == '/sct/status']
     got = [store.deserialize_cdr(convert(m.data), 'sct_msgs/msg/SctStatus')
            for m in iter_messages(bag) if m.topic == '/sct/status']

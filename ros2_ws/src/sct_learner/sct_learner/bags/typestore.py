@@ -194,7 +194,10 @@ def bag_converter(store: Typestore, msgtype: str, msgdef: str):
     CDR bytes of store's definition, filled and dropped name the fields the recording lacks
     (they get their defaults) and those store's definition lacks."""
     msgtype = normalize_msgtype(msgtype)
-    ensure_type(store, msgtype)
+    try:
+        ensure_type(store, msgtype)
+    except ValueError:
+        pass  # no installed definition to compare with: the bag's own is registered below
     own = decoding_store(store, msgtype, msgdef)
     if own is store:
         return None
