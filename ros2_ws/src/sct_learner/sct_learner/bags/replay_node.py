@@ -28,9 +28,9 @@ from rosgraph_msgs.msg import Clock
 from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 
 from .reader import BagError, BagMessage, open_bag
-from .typestore import bag_converter, default_typestore
 from .record_node import message_class
 from .replay import ReplayParams, replay_schedule
+from .typestore import bag_converter, default_typestore
 
 
 def qos_from_bag(profiles) -> QoSProfile:
