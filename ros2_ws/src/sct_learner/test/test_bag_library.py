@@ -226,8 +226,7 @@ KILLED_WRITER = textwrap.dedent('''
     import os, signal, sys
     import numpy as np
     from sct_learner.bags import BagWriter, WriterParams, GRAPH_TOPICS
-    from sct_learner.bags.synthetic import (SyntheticParams, synthetic_run, to_cdr,
-                                        typestore_with_definition, write_stream)
+    from sct_learner.bags.synthetic import SyntheticParams, synthetic_run, to_cdr
     messages = list(synthetic_run(np.random.default_rng(3), SyntheticParams(episodes=4,
                                                                          max_steps=15)))
     bag = BagWriter(sys.argv[1], WriterParams(chunk_bytes=1 << 30)).open()

@@ -15,10 +15,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from sct_learner.bags.episodes import ACTION_TOPIC, STATE_TOPIC, STATUS_TOPIC, outcome_name
-
-#: SctAction.SOURCE_PERSON (sct_msgs), without importing the rclpy message classes.
-SOURCE_PERSON = 1
+from sct_learner.bags.episodes import (ACTION_TOPIC, STATE_TOPIC, STATUS_TOPIC, by_person,
+                                       outcome_name)
 
 
 @dataclasses.dataclass
@@ -69,7 +67,7 @@ def demos_from_messages(messages, target_frame: str = 'mug_tip', source: str = '
         if not why:
             missing = [k for k in range(len(steps)) if k not in ep.actions]
             policy = [k for k in range(len(steps)) if k in ep.actions and
-                      int(getattr(ep.actions[k][1], 'source', 0)) != SOURCE_PERSON]
+                      not by_person(ep.actions[k][1])]
             if missing:
                 why = f'the actions of steps {missing[:5]} are not in the bag'
             elif policy:

@@ -51,6 +51,16 @@ ACTION_TOPIC = '/sct/action'
 LOG_KEYS = ('episode', 'outcome', 'return', 'length', 'spill', 'collision', 'wall_time')
 
 
+#: SctAction.SOURCE_PERSON (sct_msgs), without importing the rclpy message classes.
+SOURCE_PERSON = 1
+
+
+def by_person(action) -> bool:
+    """Whether a decoded SctAction was the person's (a bag recorded before SctAction had its
+    source field holds the policy's actions only)."""
+    return int(getattr(action, 'source', 0)) == SOURCE_PERSON
+
+
 def outcome_name(value: int) -> str:
     """Name of an EpisodeOutcome.OUTCOME_* value; ValueError naming an unknown one."""
     try:
@@ -108,7 +118,7 @@ def episode_table(messages: Iterable[tuple[str, int, object]]) -> list[EpisodeRe
             acc.collision_flag |= bool(msg.collision)
         elif topic == ACTION_TOPIC:
             acc = acc_for(int(msg.episode), stamp)
-            if int(msg.step) not in acc.action_ns and int(getattr(msg, 'source', 0)) == 1:
+            if int(msg.step) not in acc.action_ns and by_person(msg):
                 acc.person.add(int(msg.step))
             acc.action_ns.setdefault(int(msg.step), stamp)
             latest[0] = int(msg.episode)
