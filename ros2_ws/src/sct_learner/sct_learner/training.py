@@ -143,7 +143,7 @@ def episode_record(s: dict, cfg: TrainConfig, log: EpisodeLog, wall_time: float)
         judge=s.get('judge', 'sim' if cfg.feedback == 'sim' else 'operator'),
         steps_in_state=s.get('steps_in_state', {}),
         constraint_counts=s.get('constraint_counts', {}),
-        extra={k: s[k] for k in ('detail', 'balls') if k in s})
+        extra={k: s[k] for k in ('detail', 'balls', 'scene_redraws') if k in s})
 
 
 class EpisodeCallback(BaseCallback):

@@ -135,6 +135,7 @@ class SctGymEnv(gym.Env):
         self._return = 0.0
         self._states = {}
         self._constraints = {}
+        self._redraws = 0
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -150,6 +151,8 @@ class SctGymEnv(gym.Env):
         self._states = {first.state: 0} if first.state else {}
         self._constraints = {}
         self._person_steps = 0
+        # Scenes the backend drew again before this one (a start out of the arm's reach).
+        self._redraws = int(first.info.get('scene_redraws', 0))
         self._state = first.state
         self._last_obs = self._obs(first)
         return self._last_obs, {'episode_id': self.episode, 'state': first.state}
@@ -193,6 +196,8 @@ class SctGymEnv(gym.Env):
                 summary['detail'] = t.detail
             if t.balls:
                 summary['balls'] = list(t.balls)
+            if self._redraws:
+                summary['scene_redraws'] = self._redraws
             info['sct_episode'] = summary
             # The episode's last transition, for a hook that must store it before the learner
             # does (sct_learner.training); not part of the summary kept in info.
@@ -266,7 +271,10 @@ class InProcessBackend:
     def reset(self, episode, seed):
         self._obs = self.sim.reset(seed=seed)
         tool, scene = self._measured(self._obs)
-        return transition_from_evaluation(self.engine.reset(tool, scene), reward=0.0)
+        first = transition_from_evaluation(self.engine.reset(tool, scene), reward=0.0)
+        if self.sim.scene_redraws:
+            first.info['scene_redraws'] = self.sim.scene_redraws
+        return first
 
     def step(self, episode, step, action, person=False):
         tool, scene = self._measured(self._obs)

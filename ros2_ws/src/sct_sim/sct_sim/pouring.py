@@ -240,6 +240,8 @@ class PouringSim:
         self.rng = rng if rng is not None else np.random.default_rng()
         self.unreachable_draws = 0
         """Scenes drawn again since this sim was made because the arm could not reach the start."""
+        self.scene_redraws = 0
+        """Scenes drawn again in the last reset (0: its first draw was reachable)."""
         spec = scene_mod.build_spec()
         spec.option.timestep = self.params.timestep
         scene_mod.scale_mug(spec, self.params.mug_scale)
@@ -362,7 +364,9 @@ class PouringSim:
             self.rng = np.random.default_rng(seed)
         m, d, ix = self.model, self.data, self.index
         mujoco.mj_resetData(m, d)
+        before = self.unreachable_draws
         mug, start, q0 = self._draw_reachable_scene()
+        self.scene_redraws = self.unreachable_draws - before
         d.qpos[ix.arm_qpos] = q0
         d.qvel[:] = 0.0
         d.ctrl[ix.arm_actuators] = q0

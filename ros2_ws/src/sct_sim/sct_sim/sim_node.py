@@ -289,6 +289,10 @@ class SimNode(Node):
             response.message = f'reset failed: {exc}'
             self.get_logger().error(response.message)
             return response
+        if self.sim.scene_redraws:
+            self.get_logger().warning(
+                f'episode {request.episode}: scene drawn {self.sim.scene_redraws + 1} times, '
+                'the arm could not reach the thermos start of the earlier draws')
         self.episode = int(request.episode)
         self.judged = False
         self.target_stamp = Time()

@@ -63,6 +63,25 @@ def test_the_step_limit_truncates_without_terminating():
     assert flags[3] == (False, True)
 
 
+def test_an_episode_whose_scene_was_drawn_again_says_so_in_its_summary():
+    # Starts up to 1 m beside the mug: the far part of the box is beyond the arm's reach.
+    params = SimParams(max_steps=2, start_offset_low=(-0.05, 0.3, 0.2),
+                       start_offset_high=(0.05, 1.0, 0.25))
+    env = SctGymEnv.in_process('sct-sparse', sim_params=params)
+    redraws = {}
+    for seed in range(6):
+        env.reset(seed=seed)
+        drawn = env.backend.sim.scene_redraws
+        info = {}
+        for _ in range(2):
+            info = env.step(np.zeros(3))[4]
+        summary = info['sct_episode']
+        assert summary.get('scene_redraws', 0) == drawn
+        assert ('scene_redraws' in summary) == (drawn > 0)
+        redraws[seed] = drawn
+    assert any(redraws.values()) and not all(redraws.values()), redraws
+
+
 def sct_pour(env, seed, tilt=0.5, z=0.0):
     """A scripted policy through the SCT: head for the template's pour ring on the side the
     thermos comes from, then tilt towards the mug at half the template's tilt rate."""
