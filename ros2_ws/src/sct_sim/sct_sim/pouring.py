@@ -341,7 +341,7 @@ class PouringSim:
         ValueError naming the boxes after `scene_draws` unreachable draws in a row."""
         p = self.params
         d, ix = self.data, self.index
-        for _ in range(p.scene_draws):
+        for redraws in range(p.scene_draws):
             mug, start = self.sample_scene()
             d.mocap_pos[ix.mug_mocap] = mug.translation
             d.mocap_quat[ix.mug_mocap] = pin.Quaternion(mug.rotation).coeffs()[[3, 0, 1, 2]]
@@ -349,6 +349,7 @@ class PouringSim:
                 self.clearance.set_mug_pose(mug)
             q0, err = self.controller.solve(start, robot_mod.READY)
             if err <= 1e-6:
+                self.scene_redraws = redraws
                 return mug, start, q0
             self.unreachable_draws += 1
         raise ValueError(
@@ -364,9 +365,7 @@ class PouringSim:
             self.rng = np.random.default_rng(seed)
         m, d, ix = self.model, self.data, self.index
         mujoco.mj_resetData(m, d)
-        before = self.unreachable_draws
         mug, start, q0 = self._draw_reachable_scene()
-        self.scene_redraws = self.unreachable_draws - before
         d.qpos[ix.arm_qpos] = q0
         d.qvel[:] = 0.0
         d.ctrl[ix.arm_actuators] = q0
