@@ -86,6 +86,11 @@ class SacConfig:
     they lack, and the policy, released from the demonstrations, follows it away from them;
     LayerNorm bounds that (as RLPD finds).  bench/README.md, "Learning from demonstrations",
     measures it with and without demonstrations."""
+    position_scale: float = 1.0
+    """Factor on the observation's three position coordinates (metres) before the networks see
+    them (sct_learner.policies.ScaledInput); the rotation vector (radians) is left as it is.
+    1: the pose in metres, as stored in the buffer, the logs and the bags.  The observation is
+    unchanged everywhere else; only the networks' first layer sees the scaled input."""
     torch_threads: int = 1
     """CPU threads of torch.  One is fastest for these small networks: more threads spin
     against the sim and the other nodes for the same cores (measured 15x slower with 2).
@@ -113,13 +118,25 @@ class SacConfig:
 
     def sb3_kwargs(self, condition: str) -> dict:
         """Keyword arguments for stable_baselines3.SAC."""
-        width = self.hidden(condition)
         ent = self.ent_coef if self.ent_coef.startswith('auto') else float(self.ent_coef)
         return dict(buffer_size=self.buffer_size, gamma=self.gamma, tau=self.tau,
                     train_freq=self.train_freq, gradient_steps=self.gradient_steps,
                     learning_starts=self.learning_starts, batch_size=self.batch_size,
                     learning_rate=self.learning_rate, ent_coef=ent, device=self.device,
-                    policy_kwargs=dict(net_arch=[width, width]))
+                    policy_kwargs=self.policy_kwargs(condition))
+
+    def policy_kwargs(self, condition: str) -> dict:
+        """SB3 policy_kwargs: the hidden layers, and the input scale where it is not 1."""
+        width = self.hidden(condition)
+        kwargs = dict(net_arch=[width, width])
+        if not self.position_scale > 0:
+            raise ValueError(f'sac.position_scale must be > 0, got {self.position_scale!r}')
+        if self.position_scale != 1.0:
+            from .policies import ScaledInput
+            s = float(self.position_scale)
+            kwargs.update(features_extractor_class=ScaledInput,
+                          features_extractor_kwargs={'scale': [s, s, s, 1.0, 1.0, 1.0]})
+        return kwargs
 
 
 @dataclasses.dataclass

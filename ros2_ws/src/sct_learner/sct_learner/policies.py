@@ -1,8 +1,31 @@
 """SAC policies of the learner (ROS-free)."""
 from __future__ import annotations
 
+import gymnasium as gym
+import torch
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
+
+
+class ScaledInput(BaseFeaturesExtractor):
+    """The flat observation times a fixed factor per coordinate (SacConfig.position_scale).
+
+    The pose is in metres and radians, and a centimetre of position moves a network input by
+    0.01 where one step's turn of 6 degrees moves it by 0.1; scaling the positions lets the
+    first layer resolve both alike from its initial weights on.  The buffer, the logs and the
+    bags keep the pose unscaled: only what the networks read changes."""
+
+    def __init__(self, observation_space: gym.spaces.Box, scale):
+        n = int(gym.spaces.utils.flatdim(observation_space))
+        super().__init__(observation_space, n)
+        scale = [float(x) for x in scale]
+        if len(scale) != n or not all(x > 0 for x in scale):
+            raise ValueError(f'ScaledInput: expected {n} positive factors, got {scale!r}')
+        self.register_buffer('scale', torch.tensor(scale, dtype=torch.float32))
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return torch.flatten(observations, start_dim=1) * self.scale
 
 
 class LayerNormSACPolicy(SACPolicy):

@@ -138,3 +138,28 @@ def test_layer_norm_critics_learn_and_come_back_from_a_checkpoint(tmp_path):
     more = TrainConfig(**{**cfg.__dict__, 'episodes': 3})
     result = train(_make_env, more, SacConfig(buffer_size=500), resume=True)
     assert len(norms(SAC.load(result.run_dir / 'model.zip'))[0]) == 4
+
+
+def test_the_networks_read_the_scaled_positions_and_the_buffer_keeps_metres(tmp_path):
+    import numpy as np
+    import pytest
+    import torch
+    from stable_baselines3 import SAC
+    cfg = TrainConfig(episodes=2, run='scaled', runs_dir=str(tmp_path), checkpoint_every=1,
+                      tensorboard=False, progress=False, stop_success_rate=0.0)
+    sac = SacConfig(buffer_size=500, learning_starts=4, batch_size=4, position_scale=10.0)
+    result = train(_make_env, cfg, sac)
+    obs = _buffer(result.run_dir).observations[:2 * STEPS, 0]
+    assert np.abs(obs[:, :3]).max() < 1.5                # metres in the buffer
+    model = SAC.load(result.run_dir / 'model.zip')
+    for net in (model.actor, model.critic, model.critic_target):
+        seen = net.features_extractor(torch.as_tensor(obs)).numpy()
+        np.testing.assert_allclose(seen[:, :3], 10.0 * obs[:, :3], rtol=1e-6)
+        np.testing.assert_allclose(seen[:, 3:], obs[:, 3:], rtol=1e-6)
+    # A resumed run goes on with the scale its model was made with.
+    more = TrainConfig(**{**cfg.__dict__, 'episodes': 3})
+    result = train(_make_env, more, SacConfig(buffer_size=500), resume=True)
+    again = SAC.load(result.run_dir / 'model.zip').actor.features_extractor
+    assert again.scale.tolist() == [10.0, 10.0, 10.0, 1.0, 1.0, 1.0]
+    with pytest.raises(ValueError, match='position_scale must be > 0, got -1'):
+        SacConfig(position_scale=-1.0).sb3_kwargs('shaped')
