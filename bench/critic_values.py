@@ -44,6 +44,7 @@ def main(argv=None):
     import yaml
     from stable_baselines3 import SAC
 
+    from return_fit import discounted_returns  # bench/, beside this script
     from sct_learner.experiment import variant_backend
     from sct_sim.env import SctGymEnv
 
@@ -76,11 +77,7 @@ def main(argv=None):
             rewards.append(float(reward))
             if terminated or truncated:
                 break
-        returns = np.zeros(len(rewards))
-        acc = 0.0
-        for t in range(len(rewards) - 1, -1, -1):
-            acc = rewards[t] + gamma * acc
-            returns[t] = acc
+        returns = discounted_returns(rewards, np.zeros(len(rewards), bool), gamma)
         n = len(values)
         steps = sorted({0, n // 2, max(0, n - 3), max(0, n - 2), n - 1})
         cells = ' '.join(f'{t}: V {values[t]:+.2f} G {returns[t]:+.2f};' for t in steps)

@@ -13,15 +13,17 @@ scale.
 """
 import argparse
 import pathlib
-import pickle
 import sys
 
 import numpy as np
 import torch
+from stable_baselines3.common.save_util import load_from_pkl
+from stable_baselines3.common.torch_layers import create_mlp
 
 
 def discounted_returns(rewards, dones, gamma):
-    out = np.zeros(len(rewards), np.float32)
+    """G_t = r_t + gamma G_{t+1}, starting again after every transition whose done is set."""
+    out = np.zeros(len(rewards))
     g = 0.0
     for i in range(len(rewards) - 1, -1, -1):
         if dones[i]:
@@ -36,8 +38,7 @@ def fit(x, g, train, test, scale, steps, seed):
     rng = np.random.default_rng(seed)
     factors = torch.ones(x.shape[1])
     factors[:3] = scale
-    net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], 150), torch.nn.ReLU(),
-                              torch.nn.Linear(150, 150), torch.nn.ReLU(), torch.nn.Linear(150, 1))
+    net = torch.nn.Sequential(*create_mlp(x.shape[1], 1, [150, 150]))  # as SB3 builds a critic
     opt = torch.optim.Adam(net.parameters(), 3e-4)
     xs, gs = torch.as_tensor(x) * factors, torch.as_tensor(g)
     errors = []
@@ -65,13 +66,12 @@ def main(argv=None):
     if not path.exists():
         sys.exit(f'return_fit: no replay buffer at {path}')
     torch.set_num_threads(1)
-    with open(path, 'rb') as f:
-        buf = pickle.load(f)
+    buf = load_from_pkl(path)
     n = buf.buffer_size if buf.full else buf.pos
     if n < 40_000:
         sys.exit(f'return_fit: {path} holds {n} transitions, fewer than the 40,000 this needs')
     x = np.concatenate([buf.observations[:n, 0], buf.actions[:n, 0]], 1).astype(np.float32)
-    g = discounted_returns(buf.rewards[:n, 0], buf.dones[:n, 0], args.gamma)
+    g = discounted_returns(buf.rewards[:n, 0], buf.dones[:n, 0], args.gamma).astype(np.float32)
     order = np.random.default_rng(args.seed).permutation(n)
     test, train = order[:20_000], order[20_000:]
     print(f'{path}: {n} transitions, held-out return variance {g[test].var():.3f}')
