@@ -420,8 +420,10 @@ def test_bridge_publishes_the_scene_markers_of_the_measured_robot(graph):
     goal = pin.SE3(start.rotation, start.translation + np.array([0.0, 0.02, 0.0]))
     wait_for(lambda: len(arrays) >= 3, 10, what='/scene/markers')
     probe.send(goal)
-    t_sent = time.monotonic()
-    wait_for(lambda: arrays[-1][0] > t_sent + 0.15, 10, what='markers after the target')
+    # The markers come at 10 Hz from the bridge's own timer; the first array after the target
+    # reached the bridge shows it, however long DDS took to deliver it.
+    wait_for(lambda: any(m.ns == 'target' for m in arrays[-1][1].markers), 10,
+             what='markers with the target')
     _, last = arrays[-1]
     assert {m.header.frame_id for m in last.markers} == {'base'}
     assert {'arm', 'tool', 'thermos', 'table', 'mug', 'target'} <= {m.ns for m in last.markers}
