@@ -85,7 +85,8 @@ class SacConfig:
     critic fitted to a few hundred demonstrated transitions extrapolates freely to the actions
     they lack, and the policy, released from the demonstrations, follows it away from them;
     LayerNorm bounds that (as RLPD finds).  bench/README.md, "Learning from demonstrations",
-    measures it with and without demonstrations."""
+    measures it with and without demonstrations, and "Fig. 5" with RL-Shaped, where the plain
+    critics also value states far above the returns that follow them."""
     position_scale: float = 1.0
     """Factor on the observation's three position coordinates (metres) before the networks see
     them (sct_learner.policies.ScaledInput); the rotation vector (radians) is left as it is.
