@@ -227,6 +227,27 @@ def transition_from_evaluation(ev, reward: Optional[float] = None) -> Transition
                       reward_terms=dict(ev.reward_terms))
 
 
+MUG_RADIUS_PARAMETERS = ('mug_radius', 'tip_keepout_radius')
+"""The pouring template's radii around the mug axis that keep the thermos off the mug: each
+must reach past the mug's wall, or the template steers the thermos into it."""
+
+
+def check_template_clears_mug(parameters, mug_outer_radius):
+    """Refuse a template whose radii around the mug (MUG_RADIUS_PARAMETERS, where it has them)
+    do not reach past the simulated mug's outer radius: a mug widened with
+    SimParams.mug_scale and the pouring template left at the 70 mm mug's numbers (ValueError
+    naming the parameter, its value and the mug's radius)."""
+    for name in MUG_RADIUS_PARAMETERS:
+        value = parameters.get(name)
+        if value is not None and not float(value) > mug_outer_radius:
+            raise ValueError(
+                f'template parameter {name}={value} m does not reach past the simulated '
+                f'mug\'s wall (outer radius {mug_outer_radius:.4f} m): the template would steer '
+                f'the thermos into the mug; give {name} for this mug (the pouring template\'s '
+                f'{name} is the outer radius plus its margin, e.g. --template-param '
+                f'{name}=...)')
+
+
 class InProcessBackend:
     """The pouring sim and the SCT engine in this process (no ROS).
 
@@ -255,6 +276,7 @@ class InProcessBackend:
         if sim_params is None or isinstance(sim_params, dict):
             sim_params = sim_params_for(condition, **(sim_params or {}))
         self.sim = PouringSim(sim_params, np.random.default_rng(seed))
+        check_template_clears_mug(tpl.parameters, self.sim.obstacles.mug_radius)
         self.n_inputs = self.engine.n_inputs
         self._roundtrip = message_roundtrip
         self._obs = None

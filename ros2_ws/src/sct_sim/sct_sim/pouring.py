@@ -88,7 +88,8 @@ class SimParams:
     """The mug widened by this factor about its axis (sct_sim.scene.scale_mug: the bore, the
     bottom, the handle's place; heights stay); 1 is the scene's 70 mm bore.  For studies of
     how the mug's width decides pours; the pouring template's mug numbers (mug_radius,
-    pour_offset, ...) do not follow it."""
+    pour_offset, ...) do not follow it, and the in-process env refuses a template whose radii
+    around the mug lie inside the widened wall (sct_sim.env.check_template_clears_mug)."""
     scene_draws: int = 20
     """Scenes drawn at most per reset until the arm reaches the thermos start (a start out of
     reach is drawn again; ValueError after this many in a row)."""

@@ -262,3 +262,19 @@ def test_the_twist_can_turn_about_the_flange_that_holds_the_thermos():
     tip2, flange2 = _site(sim, sim.index.thermos_tip), _site(sim, sim.index.flange)
     assert np.linalg.norm(flange2.translation - flange.translation) < 0.004
     assert np.linalg.norm(tip2.translation - tip.translation) > 0.03
+
+
+def test_a_widened_mug_needs_the_templates_radii_around_it():
+    """The pouring template's radii around the mug are set for the 70 mm mug; with the mug
+    widened 1.5x its mug_radius (0.055 m) lies inside the wall (outer radius 0.0615 m), which
+    would let the template steer the thermos into the mug: refused, naming the parameter."""
+    with pytest.raises(ValueError, match=r'mug_radius=0\.055 .*0\.0615'):
+        SctGymEnv.in_process('sct-shaped', sim_params={'mug_scale': 1.5})
+    env = SctGymEnv.in_process('sct-shaped', sim_params={'mug_scale': 1.5},
+                               template_parameters={'mug_radius': 0.076,
+                                                    'tip_keepout_radius': 0.106})
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match='tip_keepout_radius=0.04 '):
+        SctGymEnv.in_process('sct-shaped', template_parameters={'tip_keepout_radius': 0.04,
+                                                                'mug_radius': 0.055})
+    SctGymEnv.in_process('shaped', sim_params={'mug_scale': 1.5})   # the twist has no mug radii
