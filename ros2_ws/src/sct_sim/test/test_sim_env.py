@@ -270,9 +270,10 @@ def test_a_widened_mug_needs_the_templates_radii_around_it():
     would let the template steer the thermos into the mug: refused, naming the parameter."""
     with pytest.raises(ValueError, match=r'mug_radius=0\.055 .*0\.0615'):
         SctGymEnv.in_process('sct-shaped', sim_params={'mug_scale': 1.5})
+    fitted = {'mug_radius': 0.0745, 'pour_offset': 0.05,      # bench/results/fig5-sct-*-mug1.5-ln
+              'pour_band_min': 0.04, 'pour_band_max': 0.06}
     env = SctGymEnv.in_process('sct-shaped', sim_params={'mug_scale': 1.5},
-                               template_parameters={'mug_radius': 0.076,
-                                                    'tip_keepout_radius': 0.106})
+                               template_parameters=fitted)
     env.reset(seed=0)
     with pytest.raises(ValueError, match='tip_keepout_radius=0.04 '):
         SctGymEnv.in_process('sct-shaped', template_parameters={'tip_keepout_radius': 0.04,
