@@ -3,12 +3,19 @@
     python bench/collect_results.py runs/bench/sct-shaped bench/results/safe-exploration \
         --command "python -m sct_learner.experiment ..."
     python bench/collect_results.py runs/bench/fig5 bench/results/fig5 --restore
+    python bench/collect_results.py runs/a runs/b bench/results/a-and-b
 
 Copies the experiment's results.json, table.md, learning_curves.png, variant.json and
 random_policy.json, each run's episodes.jsonl, config.yaml and result.json (not the checkpoints
 or models: they are large and can be made again), writes the spill report of all runs
 (`analyze --spills --summary`: spills.txt, spills.png), a summary of the figures the issue
 asks for (summary.md) and the command, the machine and the date (COMMAND.md).
+
+Several sources (experiments of different conditions, each with its own variant: the four
+conditions in one changed scene, where only the SCT conditions take template parameters) give
+one table and one figure of all their conditions; each source's variant is kept per condition
+(variants.json), and such a folder is not restored (restore each source from its own results
+folder).
 """
 from __future__ import annotations
 
@@ -104,12 +111,48 @@ def finished_runs(src: pathlib.Path) -> dict:
     return results
 
 
+def merged_runs(sources: list) -> tuple[dict, dict]:
+    """finished_runs of several experiment folders as one results dict, and each condition's
+    variant ({condition: variant.json of its folder}).  A condition comes from one folder only,
+    and all folders share the episode budget, threshold, window and --stop."""
+    from sct_learner.config import CONDITIONS
+    merged, variants, origin = None, {}, {}
+    for src in sources:
+        results = finished_runs(src)
+        variant = json.loads((src / 'variant.json').read_text()) \
+            if (src / 'variant.json').exists() else {}
+        if merged is None:
+            merged = dict(results, conditions={}, random_policy={})
+            merged.pop('variant', None)
+        for key in ('episodes', 'threshold', 'window', 'stop'):
+            if results.get(key) != merged.get(key):
+                raise SystemExit(f'collect_results: {src} ran with {key} {results.get(key)!r}, '
+                                 f'{sources[0]} with {merged.get(key)!r}: their runs do not '
+                                 f'share one table')
+        for cond, runs in results['conditions'].items():
+            if cond in origin:
+                raise SystemExit(f'collect_results: {cond} runs are in both {origin[cond]} and '
+                                 f'{src}: give each condition from one folder')
+            origin[cond] = src
+            merged['conditions'][cond] = runs
+            variants[cond] = variant
+            if cond in results.get('random_policy', {}):
+                merged['random_policy'][cond] = results['random_policy'][cond]
+    merged['conditions'] = {c: merged['conditions'][c] for c in CONDITIONS
+                            if c in merged['conditions']}
+    merged['variants'] = variants
+    return merged, variants
+
+
 def restore(results_dir: pathlib.Path, out: pathlib.Path) -> list[str]:
     """Put the finished runs of committed results back into an experiment's --out folder, so
     that running the experiment's command again (e.g. on a fresh clone) skips them and trains
     only the runs still missing.  A finished run is one results.json counts; its result.json
     marker comes from its committed copy or, where none was committed, from its summary in
     results.json.  Returns the restored runs' names."""
+    if (results_dir / 'variants.json').exists():
+        raise SystemExit(f'collect_results: {results_dir} holds the runs of several experiments '
+                         f'(variants.json): restore each from its own results folder')
     results = json.loads((results_dir / 'results.json').read_text())
     out.mkdir(parents=True, exist_ok=True)
     variant = results_dir / 'variant.json'
@@ -147,7 +190,9 @@ def restore(results_dir: pathlib.Path, out: pathlib.Path) -> list[str]:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    p.add_argument('source', type=pathlib.Path, help='the experiment --out folder')
+    p.add_argument('source', type=pathlib.Path, nargs='+',
+                   help='the experiment --out folder (several: one table of all their '
+                        'conditions)')
     p.add_argument('dest', type=pathlib.Path, help='folder under bench/results/')
     p.add_argument('--command', default='', help='the command that made the results')
     p.add_argument('--restore', action='store_true',
@@ -155,17 +200,24 @@ def main(argv=None):
                         'into the experiment folder SOURCE, so that the experiment goes on with '
                         'the runs still missing')
     args = p.parse_args(argv)
-    src, dst = args.source, args.dest
+    sources, dst = args.source, args.dest
     if args.restore:
-        names = restore(dst, src)
-        print(f'collect_results: {len(names)} finished run(s) restored into {src}: '
+        if len(sources) != 1:
+            p.error('--restore takes one experiment folder')
+        names = restore(dst, sources[0])
+        print(f'collect_results: {len(names)} finished run(s) restored into {sources[0]}: '
               + (', '.join(names) or 'none'))
         return 0
-    results = finished_runs(src)
     dst.mkdir(parents=True, exist_ok=True)
-    for name in COPIED:
-        if (src / name).exists():
-            shutil.copy2(src / name, dst / name)
+    if len(sources) == 1:
+        results = finished_runs(sources[0])
+        for name in COPIED:
+            if (sources[0] / name).exists():
+                shutil.copy2(sources[0] / name, dst / name)
+    else:
+        results, variants = merged_runs(sources)
+        (dst / 'variants.json').write_text(json.dumps(variants, indent=1, sort_keys=True))
+        (dst / 'random_policy.json').write_text(json.dumps(results['random_policy'], indent=1))
     (dst / 'results.json').write_text(json.dumps(results, indent=1))
     # The table and the curves again from results.json, which the experiment rewrites as each
     # run finishes: an experiment still under way (or stopped, to go on later) gives the
@@ -180,7 +232,8 @@ def main(argv=None):
                              f'{c} {len(r)}' for c, r in results['conditions'].items()),
                          hold_last=bool(results.get('stop')))
     runs = []
-    for run in sorted(d for d in src.iterdir() if (d / 'episodes.jsonl').exists()):
+    for run in sorted(d for src in sources for d in src.iterdir()
+                      if (d / 'episodes.jsonl').exists()):
         (dst / 'runs' / run.name).mkdir(parents=True, exist_ok=True)
         for name in RUN_FILES:
             if (run / name).exists():
@@ -203,7 +256,7 @@ def main(argv=None):
     (dst / 'COMMAND.md').write_text(
         f'Made on {datetime.date.today().isoformat()} on {machine()} with\n\n'
         f'    {args.command or "(command not given)"}\n\n'
-        f'then `python bench/collect_results.py {src} {dst}`.\n')
+        f'then `python bench/collect_results.py {" ".join(map(str, sources))} {dst}`.\n')
     print((dst / 'summary.md').read_text())
     return 0
 

@@ -76,3 +76,34 @@ def test_demo_comparison_gives_the_mean_ratio_and_says_when_it_is_a_bound():
     line = mean_line('sct-sparse', [(None, 300, 150, 300)])
     assert 'with demonstrations at least 150.0' in line and 'ratio at least 0.50' in line
     assert 'ratio unknown' in mean_line('x', [(None, None, 150, 700)])
+
+
+def test_runs_of_several_experiments_give_one_table_with_each_conditions_variant(tmp_path):
+    shaped = experiment(tmp_path / 'shaped')
+    assert shaped.returncode == 0, shaped.stdout + shaped.stderr
+    sparse = experiment(tmp_path / 'sparse', '--conditions', 'sct-sparse',
+                        '--reward-param', 'action_weights=[0,0,0]')
+    assert sparse.returncode == 0, sparse.stdout + sparse.stderr
+    kept = tmp_path / 'both'
+
+    def collect(*args):
+        return subprocess.run([sys.executable, 'bench/collect_results.py', *map(str, args)],
+                              capture_output=True, text=True, timeout=300, cwd=ROOT)
+    done = collect(tmp_path / 'shaped', tmp_path / 'sparse', kept)
+    assert done.returncode == 0, done.stdout + done.stderr
+    collected = json.loads((kept / 'results.json').read_text())
+    assert list(collected['conditions']) == ['sct-shaped', 'sct-sparse']
+    variants = json.loads((kept / 'variants.json').read_text())
+    assert variants['sct-sparse']['reward_parameters'] == {'action_weights': [0, 0, 0]}
+    assert 'reward_parameters' not in variants['sct-shaped'] or \
+        not variants['sct-shaped']['reward_parameters']
+    table = (kept / 'table.md').read_text()
+    assert '| sct-shaped | 1 |' in table and '| sct-sparse | 1 |' in table
+    for run in ('sct-shaped-s0', 'sct-sparse-s0'):
+        assert (kept / 'runs' / run / 'episodes.jsonl').exists(), run
+    # One condition from two folders would mix variants in one row; a merged folder does not
+    # go back into one experiment folder.
+    twice = collect(tmp_path / 'shaped', tmp_path / 'shaped', tmp_path / 'twice')
+    assert twice.returncode != 0 and 'sct-shaped runs are in both' in twice.stderr
+    back = collect(tmp_path / 'again', kept, '--restore')
+    assert back.returncode != 0 and 'restore each from its own results folder' in back.stderr
