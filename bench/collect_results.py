@@ -111,10 +111,10 @@ def finished_runs(src: pathlib.Path) -> dict:
     return results
 
 
-def merged_runs(sources: list) -> tuple[dict, dict]:
-    """finished_runs of several experiment folders as one results dict, and each condition's
-    variant ({condition: variant.json of its folder}).  A condition comes from one folder only,
-    and all folders share the episode budget, threshold, window and --stop."""
+def merged_runs(sources: list) -> dict:
+    """finished_runs of several experiment folders as one results dict, with each condition's
+    variant under 'variants' ({condition: variant.json of its folder}).  A condition comes from
+    one folder only, and all folders share the episode budget, threshold, window and --stop."""
     from sct_learner.config import CONDITIONS
     merged, variants, origin = None, {}, {}
     for src in sources:
@@ -141,7 +141,7 @@ def merged_runs(sources: list) -> tuple[dict, dict]:
     merged['conditions'] = {c: merged['conditions'][c] for c in CONDITIONS
                             if c in merged['conditions']}
     merged['variants'] = variants
-    return merged, variants
+    return merged
 
 
 def restore(results_dir: pathlib.Path, out: pathlib.Path) -> list[str]:
@@ -215,8 +215,9 @@ def main(argv=None):
             if (sources[0] / name).exists():
                 shutil.copy2(sources[0] / name, dst / name)
     else:
-        results, variants = merged_runs(sources)
-        (dst / 'variants.json').write_text(json.dumps(variants, indent=1, sort_keys=True))
+        results = merged_runs(sources)
+        (dst / 'variants.json').write_text(json.dumps(results['variants'], indent=1,
+                                                      sort_keys=True))
         (dst / 'random_policy.json').write_text(json.dumps(results['random_policy'], indent=1))
     (dst / 'results.json').write_text(json.dumps(results, indent=1))
     # The table and the curves again from results.json, which the experiment rewrites as each
